@@ -59,10 +59,14 @@ TEST(SdfExact, MeshSdfMatchesBruteForce) {
     g.size = {32, 32, 22};
     g.spacing = Vector3d(1.6, 1.6, 2.1);
     g.origin = Vector3d(-26, -25.5, -23);
-    const ImageF f = MeshDistanceField().run(mesh, g).distance;
+    const MeshSdfResult res = MeshDistanceField().run(mesh, g);
+    const ImageF& f = res.distance;
+    // Both paths are exercised: block candidate lists far out, BVH queries near the surface.
+    EXPECT_GT(res.report.details["voxels_from_block_candidates"].get<long>(), 2000);
+    EXPECT_LT(res.report.details["voxels_from_block_candidates"].get<long>(), static_cast<long>(g.voxel_count()));
     const TriangleBvh bvh(mesh);
     double err = 0;
-    int sign_wrong = 0;
+    int sign_wrong = 0, not_bitwise = 0;
     std::mt19937 rng(4);
     std::uniform_int_distribution<int> skip(0, 6);
     for (int k = 0; k < g.size[2]; ++k)
@@ -74,9 +78,12 @@ TEST(SdfExact, MeshSdfMatchesBruteForce) {
             d2 = std::min(d2, point_triangle_distance_sq(p, mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]));
           const float v = f.at(i, j, k);
           err = std::max(err, std::abs(std::abs(static_cast<double>(v)) - std::sqrt(d2)));
+          // The pruned search returns the very floating-point minimum of the brute force.
+          not_bitwise += std::abs(v) != static_cast<float>(std::sqrt(d2));
           if (d2 > 1e-8) sign_wrong += (v < 0) != (bvh.winding_number(p, 0.0) > 0.5);
         }
     EXPECT_LE(err, 1e-5);
+    EXPECT_EQ(not_bitwise, 0);
     EXPECT_EQ(sign_wrong, 0);
   }
 }

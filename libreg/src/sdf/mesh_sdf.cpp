@@ -141,34 +141,41 @@ void parity_inside(const TriangleMesh& mesh, const Geometry& g, std::vector<unsi
   }
 }
 
-// Exact distances on one block of voxels (size 8, 4 or 2 per axis), recursively: a block
-// whose bounding ball is provably served by a few faces (TriangleBvh::block_candidates)
-// takes the exact minimum over them at each voxel, or hands the list to its 8 children;
-// blocks near the surface fall back to one pruned BVH query per voxel.
+// Exact distances on one block of voxels (size 8, 4 or 2 per axis), recursively. A block whose
+// bounding ball is provably served by a few faces (TriangleBvh::block_candidates: from the BVH
+// for 8³ blocks, from the enclosing block's list below) hands the list to its 8 children; 2³
+// blocks give every voxel the exact minimum over their list (TriangleBvh::nearest_in_list:
+// half-space bounds skip the faces that cannot win). A block too close to the surface for its
+// own list uses its parent's list, or, with none, one pruned BVH query per voxel.
 struct BlockSweep {
   const TriangleBvh& bvh;
   const Geometry& grid;
   std::vector<double>& dist;
-  std::vector<int> lists[4];
+  TriangleBvh::CandidateList lists[4];
+  TriangleBvh::ListBounds bounds;
   long list_voxels = 0;
+  long exact_evaluations = 0;
 
-  void process(int i0, int j0, int k0, int s, const std::vector<int>* from, int level) {
+  void process(int i0, int j0, int k0, int s, const TriangleBvh::CandidateList* from, int level) {
     const int nx = grid.size[0], ny = grid.size[1], nz = grid.size[2];
     const int i1 = std::min(nx, i0 + s), j1 = std::min(ny, j0 + s), k1 = std::min(nz, k0 + s);
     if (i0 >= i1 || j0 >= j1 || k0 >= k1) return;
     const Eigen::Vector3d c = grid.to_world(Eigen::Vector3d(0.5 * (i0 + i1 - 1), 0.5 * (j0 + j1 - 1), 0.5 * (k0 + k1 - 1)));
     const double r = (grid.voxel_world(i0, j0, k0) - c).norm() * (1 + 1e-12);
     int ref = from ? -1 : bvh.nearest(c).face;
-    std::vector<int>& list = lists[level];
-    list.clear();
-    const std::size_t cap = s >= 8 ? 8192 : s >= 4 ? 2048 : 160;
+    TriangleBvh::CandidateList& list = lists[level];
+    const std::size_t cap = s >= 8 ? 4096 : s >= 4 ? 2048 : 512;
     const bool ok = r > 0 && bvh.block_candidates(c, r, ref, list, cap, from, &ref);
     if (!ok) {
-      if (ref < 0) ref = bvh.nearest(c).face;
-      if (s > 2) {
-        children(i0, j0, k0, s, from, level);
+      if (from) {
+        evaluate(i0, i1, j0, j1, k0, k1, *from);
         return;
       }
+      if (s > 2) {
+        children(i0, j0, k0, s, nullptr, level);
+        return;
+      }
+      if (ref < 0) ref = bvh.nearest(c).face;
       int hint = ref;
       for (int k = k0; k < k1; ++k)
         for (int j = j0; j < j1; ++j)
@@ -179,21 +186,30 @@ struct BlockSweep {
           }
       return;
     }
-    if (s <= 2 || list.size() <= 6) {
-      for (int k = k0; k < k1; ++k)
-        for (int j = j0; j < j1; ++j)
-          for (int i = i0; i < i1; ++i) {
-            const Eigen::Vector3d p = grid.voxel_world(i, j, k);
-            double best = std::numeric_limits<double>::infinity();
-            for (int slot : list) best = std::min(best, bvh.slot_distance_sq(p, slot));
-            dist[grid.linear_index(i, j, k)] = std::sqrt(best);
-            ++list_voxels;
-          }
+    if (s > 2 && list.size() > 8) {
+      children(i0, j0, k0, s, &list, level);
       return;
     }
-    children(i0, j0, k0, s, &list, level);
+    evaluate(i0, i1, j0, j1, k0, k1, list);
   }
-  void children(int i0, int j0, int k0, int s, const std::vector<int>* from, int level) {
+
+  void evaluate(int i0, int i1, int j0, int j1, int k0, int k1, const TriangleBvh::CandidateList& list) {
+    const double scale = list.max_d;
+    bvh.load_bounds(list, bounds);
+    const Eigen::Vector3d far = grid.voxel_world(i1 - 1, j1 - 1, k1 - 1).cwiseAbs().cwiseMax(grid.voxel_world(i0, j0, k0).cwiseAbs());
+    // Rounding in the bounds is far below this margin (mm); it only costs evaluations.
+    const double tol = 1e-9 * (bvh.coordinate_scale() + far.maxCoeff() + scale) + 1e-12;
+    for (int k = k0; k < k1; ++k)
+      for (int j = j0; j < j1; ++j)
+        for (int i = i0; i < i1; ++i) {
+          long evals = 0;
+          dist[grid.linear_index(i, j, k)] = std::sqrt(bvh.nearest_in_list(grid.voxel_world(i, j, k), bounds, tol, &evals));
+          exact_evaluations += evals;
+          ++list_voxels;
+        }
+  }
+
+  void children(int i0, int j0, int k0, int s, const TriangleBvh::CandidateList* from, int level) {
     const int h = s / 2;
     for (int c = 0; c < 8; ++c)
       process(i0 + ((c & 1) ? h : 0), j0 + ((c & 2) ? h : 0), k0 + ((c & 4) ? h : 0), h, from, level + 1);
@@ -239,17 +255,18 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
   const int bx = (nx + B - 1) / B, by = (ny + B - 1) / B, bz = (nz + B - 1) / B;
   const long blocks = static_cast<long>(bx) * by * bz;
   const long bchunk = std::max(1L, blocks / std::clamp<long>(static_cast<long>(nvox / 100000), 1, 50));
-  long list_voxels = 0;
+  long list_voxels = 0, exact_evaluations = 0;
   for (long b0 = 0; b0 < blocks; b0 += bchunk) {
     const long b1 = std::min(blocks, b0 + bchunk);
-#pragma omp parallel if (par) reduction(+ : list_voxels)
+#pragma omp parallel if (par) reduction(+ : list_voxels, exact_evaluations)
     {
-      BlockSweep sweep{bvh, grid, dist, {}, 0};
+      BlockSweep sweep{bvh, grid, dist, {}, {}, 0, 0};
 #pragma omp for schedule(dynamic, 1)
       for (long b = b0; b < b1; ++b)
         sweep.process(static_cast<int>(b % bx) * B, static_cast<int>((b / bx) % by) * B,
                       static_cast<int>(b / (static_cast<long>(bx) * by)) * B, B, nullptr, 0);
       list_voxels += sweep.list_voxels;
+      exact_evaluations += sweep.exact_evaluations;
     }
     progress.update((1.0 - sign_share) * static_cast<double>(b1) / blocks, "distance");
   }
@@ -347,6 +364,7 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
                  {"closed_cycle", edges.unbalanced == 0},
                  {"winding_evaluations", winding_evaluations},
                  {"voxels_from_block_candidates", list_voxels},
+                 {"exact_evaluations_in_blocks", exact_evaluations},
                  {"constant_winding_sets", components},
                  {"inside_voxels", inside_count},
                  {"min_mm", dmin},

@@ -138,6 +138,25 @@ TriangleBvh::TriangleBvh(const TriangleMesh& mesh, int leaf_size) {
     for (int e = 0; e < 3; ++e) tri_[3 * s + e] = by_face[3 * f + e];
     degenerate_[s] = is_degenerate(tri_[3 * s], tri_[3 * s + 1], tri_[3 * s + 2]);
   }
+  for (const Eigen::Vector3d& v : mesh.vertices) coord_scale_ = std::max(coord_scale_, v.cwiseAbs().maxCoeff());
+  planes_.assign(16 * static_cast<std::size_t>(n), 0.0);   // degenerate faces: bound 0
+  for (int s = 0; s < n; ++s) {
+    if (degenerate_[s]) continue;
+    const Eigen::Vector3d* t = &tri_[3 * static_cast<std::size_t>(s)];
+    const Eigen::Vector3d nrm = (t[1] - t[0]).cross(t[2] - t[0]).normalized();
+    double* dst = &planes_[16 * static_cast<std::size_t>(s)];
+    dst[0] = nrm.x();
+    dst[1] = nrm.y();
+    dst[2] = nrm.z();
+    dst[3] = -nrm.dot(t[0]);
+    for (int e = 0; e < 3; ++e) {
+      const Eigen::Vector3d m = (t[(e + 1) % 3] - t[e]).cross(nrm).normalized();   // outward, in the plane
+      dst[4 + 4 * e] = m.x();
+      dst[5 + 4 * e] = m.y();
+      dst[6 + 4 * e] = m.z();
+      dst[7 + 4 * e] = -m.dot(t[e]);
+    }
+  }
 }
 
 int TriangleBvh::build(int first, int count, int leaf_size, std::vector<Eigen::Vector3d>& centroids, int depth) {
@@ -242,75 +261,155 @@ TriangleBvh::Nearest TriangleBvh::nearest(const Eigen::Vector3d& p, int hint_fac
   return best;
 }
 
-namespace {
-// Exclusion test of TriangleBvh::block_candidates for a convex set (a face or a node's box)
-// whose nearest point to the ball centre c is q.
-struct BallTest {
-  Eigen::Vector3d c, u_ref;
-  double r = 0, d_ref = 0, slack = 0, tol = 0;
-  bool excluded(const Eigen::Vector3d& q) const {
-    const Eigen::Vector3d v = c - q;
-    const double d = v.norm();
-    if (!(d > 0)) return false;
-    return d - d_ref - r * (v / d - u_ref).norm() - slack > tol;
-  }
-};
-}  // namespace
 
-bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_face, std::vector<int>& slots,
-                                   std::size_t max_candidates, const std::vector<int>* from, int* ref_out) const {
-  const std::size_t start = slots.size();
-  // With a list, its faces' nearest points to c are computed once and the nearest of them is
-  // the reference (ref_face is ignored).
-  thread_local std::vector<std::pair<double, Eigen::Vector3d>> near;
-  int ref = -1;
-  Eigen::Vector3d q_ref;
-  double d_ref = 0;
-  if (from) {
-    near.resize(from->size());
-    double best = std::numeric_limits<double>::infinity();
-    for (std::size_t k = 0; k < from->size(); ++k) {
-      const int s = (*from)[k];
-      near[k].first = tri_distance_sq(c, s, &near[k].second);
-      if (near[k].first < best) {
-        best = near[k].first;
-        ref = s;
-        q_ref = near[k].second;
-      }
-    }
-    if (ref < 0) return false;
-    d_ref = std::sqrt(best);
-  } else {
-    ref = slot_of_face_[ref_face];
-    d_ref = std::sqrt(tri_distance_sq(c, ref, &q_ref));
+void TriangleBvh::CandidateList::bounds(const Eigen::Vector3d& p, std::vector<double>& out) const {
+  const std::size_t K = slot.size();
+  out.resize(K);
+  const double px = p.x(), py = p.y(), pz = p.z();
+  const double* A = a.data();
+  const double* X = ux.data();
+  const double* Y = uy.data();
+  const double* Z = uz.data();
+  double* L = out.data();
+#pragma omp simd
+  for (std::size_t t = 0; t < K; ++t) L[t] = A[t] + X[t] * px + Y[t] * py + Z[t] * pz;
+}
+
+void TriangleBvh::load_bounds(const CandidateList& list, ListBounds& out) const {
+  const std::size_t K = list.size();
+  out.slot = list.slot;
+  for (int k = 0; k < 20; ++k) out.c[k].resize(K);
+  for (std::size_t t = 0; t < K; ++t) {
+    const double* src = &planes_[16 * static_cast<std::size_t>(list.slot[t])];
+    for (int k = 0; k < 16; ++k) out.c[k][t] = src[k];
   }
-  if (ref_out) *ref_out = face_ids_[ref];
-  if (!(d_ref > 1.5 * r)) return false;
-  // For |p − c| ≤ r: d_t(p) ≥ d_t(c) + u_t·(p − c) (supporting half-space of the convex face
-  // at its nearest point) and d_ref(p) ≤ |p − q_ref| ≤ d_ref + u_ref·(p − c) + r²/(2(d_ref − r)).
-  BallTest test;
-  test.c = c;
-  test.r = r;
-  test.d_ref = d_ref;
-  test.u_ref = (c - q_ref) / d_ref;
-  test.slack = r * r / (2 * (d_ref - r));
-  test.tol = 1e-9 * (d_ref + r) + 1e-12;   // floating-point safety margin (mm)
-  auto visit_face = [&](int s) {
-    Eigen::Vector3d qt;
-    tri_distance_sq(c, s, &qt);
-    if (s == ref || !test.excluded(qt)) slots.push_back(s);
-    return slots.size() - start <= max_candidates;
+  std::copy(list.ux.begin(), list.ux.end(), out.c[16].begin());
+  std::copy(list.uy.begin(), list.uy.end(), out.c[17].begin());
+  std::copy(list.uz.begin(), list.uz.end(), out.c[18].begin());
+  std::copy(list.a.begin(), list.a.end(), out.c[19].begin());
+  out.lb2.resize(K);
+}
+
+double TriangleBvh::nearest_in_list(const Eigen::Vector3d& p, ListBounds& list, double tol, long* evaluations) const {
+  const std::size_t K = list.slot.size();
+  if (K == 0) return std::numeric_limits<double>::infinity();
+  const double px = p.x(), py = p.y(), pz = p.z();
+  const double* C[20];
+  for (int k = 0; k < 20; ++k) C[k] = list.c[k].data();
+  double* L = list.lb2.data();
+#pragma omp simd
+  for (std::size_t t = 0; t < K; ++t) {
+    const double h = C[0][t] * px + C[1][t] * py + C[2][t] * pz + C[3][t];
+    const double s0 = C[4][t] * px + C[5][t] * py + C[6][t] * pz + C[7][t];
+    const double s1 = C[8][t] * px + C[9][t] * py + C[10][t] * pz + C[11][t];
+    const double s2 = C[12][t] * px + C[13][t] * py + C[14][t] * pz + C[15][t];
+    const double s = std::max(std::max(0.0, s0), std::max(s1, s2));
+    const double l = std::max(0.0, C[16][t] * px + C[17][t] * py + C[18][t] * pz + C[19][t]);
+    L[t] = std::max(h * h + s * s, l * l);
+  }
+  std::size_t first = 0;
+  for (std::size_t t = 1; t < K; ++t)
+    if (L[t] < L[first]) first = t;
+  double best = tri_distance_sq(p, list.slot[first]);
+  double cut = std::sqrt(best) + tol;
+  double cut2 = cut * cut;
+  long evals = 1;
+  for (std::size_t t = 0; t < K; ++t) {
+    if (L[t] >= cut2 || t == first) continue;
+    const double e = tri_distance_sq(p, list.slot[t]);
+    ++evals;
+    if (e < best) {
+      best = e;
+      cut = std::sqrt(best) + tol;
+      cut2 = cut * cut;
+    }
+  }
+  if (evaluations) *evaluations += evals;
+  return best;
+}
+
+bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_face, CandidateList& out,
+                                   std::size_t max_candidates, const CandidateList* from, int* ref_out) const {
+  out.clear();
+  // Floating-point safety margin (mm): rounding in nearest points and bounds scales with the
+  // coordinates; it only ever keeps more faces.
+  const double tol0 = 1e-9 * (r + coord_scale_ + c.cwiseAbs().maxCoeff()) + 1e-12;
+  // Exact distance, nearest point and unit direction of a face seen from c.
+  struct Measured {
+    int slot = -1;
+    double d = 0;
+    Eigen::Vector3d q{0, 0, 0}, u{0, 0, 0};
+  };
+  auto measure = [&](int s) {
+    Measured e;
+    e.slot = s;
+    e.d = std::sqrt(tri_distance_sq(c, s, &e.q));
+    if (e.d > 0) e.u = (c - e.q) / e.d;
+    return e;
+  };
+  Measured ref;
+  thread_local std::vector<double> lower;
+  if (from) {
+    // The nearest of the enclosing list's faces to c (exactly; the bounds skip most).
+    const std::size_t K = from->size();
+    if (K == 0) return false;
+    from->bounds(c, lower);
+    std::size_t first = 0;
+    for (std::size_t t = 1; t < K; ++t)
+      if (lower[t] < lower[first]) first = t;
+    // Any face is a valid reference; the one with the lowest bound is nearly the nearest.
+    ref = measure(from->slot[first]);
+  } else {
+    ref = measure(slot_of_face_[ref_face]);
+  }
+  if (ref_out) *ref_out = face_ids_[ref.slot];
+  if (!(ref.d > 1.5 * r)) return false;
+  const double d_ref = ref.d;
+  const Eigen::Vector3d u_ref = ref.u;
+  const double slack = r * r / (2 * (d_ref - r));
+  const double tol = tol0 + 1e-9 * d_ref;
+  // Excluded when ell − d_ref − r |u − u_ref| − slack > tol (|u − u_ref| ≤ 2).
+  auto excluded = [&](double ell, double ux, double uy, double uz) {
+    const double x = ell - d_ref - slack - tol;
+    if (x <= 0) return false;
+    if (x >= 2 * r) return true;
+    const double dx = ux - u_ref.x(), dy = uy - u_ref.y(), dz = uz - u_ref.z();
+    return x * x > r * r * (dx * dx + dy * dy + dz * dz);
+  };
+  auto keep = [&](const Measured& e) {
+    if (out.size() >= max_candidates) return false;
+    out.push(e.slot, e.d, e.u, -e.u.dot(e.q));
+    return true;
   };
   if (from) {
-    for (std::size_t k = 0; k < from->size(); ++k) {
-      const int s = (*from)[k];
-      if (s == ref || !test.excluded(near[k].second)) {
-        slots.push_back(s);
-        if (slots.size() - start > max_candidates) {
-          slots.resize(start);
-          return false;
-        }
+    // The enclosing half-spaces first, for the whole list at once (vectorised), then the
+    // survivors are measured exactly from c and tested again.
+    const std::size_t K = from->size();
+    thread_local std::vector<unsigned char> pass;
+    pass.resize(K);
+    const double base = d_ref + slack + tol, r2 = r * r, two_r = 2 * r;
+    const double vx = u_ref.x(), vy = u_ref.y(), vz = u_ref.z();
+    const double* L = lower.data();
+    const double* X = from->ux.data();
+    const double* Y = from->uy.data();
+    const double* Z = from->uz.data();
+    unsigned char* P = pass.data();
+#pragma omp simd
+    for (std::size_t t = 0; t < K; ++t) {
+      const double x = L[t] - base;
+      const double dx = X[t] - vx, dy = Y[t] - vy, dz = Z[t] - vz;
+      P[t] = static_cast<unsigned char>(x <= 0 || (x < two_r && x * x <= r2 * (dx * dx + dy * dy + dz * dz)));
+    }
+    for (std::size_t t = 0; t < K; ++t) {
+      const int s = from->slot[t];
+      if (s == ref.slot) {
+        if (!keep(ref)) return false;
+        continue;
       }
+      if (!P[t]) continue;   // excluded by the enclosing half-space
+      const Measured e = measure(s);
+      if (e.d > 0 && excluded(e.d, e.u.x(), e.u.y(), e.u.z())) continue;   // exact distance at c
+      if (!keep(e)) return false;
     }
     return true;
   }
@@ -320,13 +419,19 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
   while (top > 0) {
     const int id = stack[--top];
     const Node& n = nodes_[id];
-    if (test.excluded(c.cwiseMax(n.lo).cwiseMin(n.hi))) continue;
+    const Eigen::Vector3d v = c - c.cwiseMax(n.lo).cwiseMin(n.hi);
+    const double dv = v.norm();
+    if (dv > 0 && excluded(dv, v.x() / dv, v.y() / dv, v.z() / dv)) continue;
     if (n.count > 0) {
-      for (int s = n.first; s < n.first + n.count; ++s)
-        if (!visit_face(s)) {
-          slots.resize(start);
-          return false;
+      for (int s = n.first; s < n.first + n.count; ++s) {
+        if (s == ref.slot) {
+          if (!keep(ref)) return false;
+          continue;
         }
+        const Measured e = measure(s);
+        if (e.d > 0 && excluded(e.d, e.u.x(), e.u.y(), e.u.z())) continue;
+        if (!keep(e)) return false;
+      }
       continue;
     }
     stack[top++] = n.right;

@@ -8,6 +8,7 @@
 //     weighted centre, exact solid angles (Van Oosterom & Strackee 1983) otherwise.
 // The hierarchy copies the triangles it needs; the mesh may go away after construction.
 #include <Eigen/Core>
+#include <algorithm>
 #include <cstdint>
 #include <limits>
 #include <vector>
@@ -48,24 +49,82 @@ class TriangleBvh {
   // exactly (O(#F)); beta = 2 is Barill et al.'s default accuracy.
   double winding_number(const Eigen::Vector3d& p, double beta = 2.0) const;
 
+  // Faces that may be nearest somewhere in a ball, measured from its centre c: for face t
+  // (tree slot) with nearest point q to c, distance d and u = (c − q)/d, the face lies in the
+  // half-space u·(x − q) ≤ 0, so for every p
+  //     d_t(p) ≥ ℓ_t(p) = u·(p − q) = a + u·p,  a = −u·q,
+  // a lower bound that costs three multiply-adds and is exact to first order about c.
+  // Stored as structure of arrays (the bounds of a whole list vectorise).
+  struct CandidateList {
+    std::vector<int> slot;
+    std::vector<double> a, ux, uy, uz;
+    double max_d = 0;   // largest d (mm)
+    std::size_t size() const { return slot.size(); }
+    void clear() {
+      slot.clear();
+      a.clear();
+      ux.clear();
+      uy.clear();
+      uz.clear();
+      max_d = 0;
+    }
+    void push(int s, double d, const Eigen::Vector3d& u, double aa) {
+      slot.push_back(s);
+      a.push_back(aa);
+      ux.push_back(u.x());
+      uy.push_back(u.y());
+      uz.push_back(u.z());
+      max_d = std::max(max_d, d);
+    }
+    // ℓ_t(p) for every t into out (resized).
+    void bounds(const Eigen::Vector3d& p, std::vector<double>& out) const;
+  };
+
   // Faces that can be nearest to some point within distance r of c (a voxel block's
-  // bounding ball), given ref_face, the nearest face to c. A face t is excluded when it is
-  // provably farther than ref_face everywhere in the ball: with q_t, q_ref the nearest points
-  // to c and u_t, u_ref the unit vectors from them to c, for |p − c| ≤ r
-  //   d_t(p) ≥ d_t(c) + u_t·(p − c)                      (supporting half-space, t convex)
+  // bounding ball). With q_ref the nearest point to c of a reference face, u_ref the unit
+  // vector from it to c, and for |p − c| ≤ r
+  //   d_t(p) ≥ ℓ_t(p) = ℓ_t(c) + u_t·(p − c)            (supporting half-space, t convex)
   //   d_ref(p) ≤ |p − q_ref| ≤ d_ref(c) + u_ref·(p − c) + r²/(2 (d_ref(c) − r))
-  // so t is excluded if d_t(c) − d_ref(c) − r |u_t − u_ref| − r²/(2 (d_ref(c) − r)) > 0.
-  // Nodes are tested the same way with their boxes (convex, nearer than their faces).
-  // `from` (tree slots) restricts the search to a previous answer for an enclosing ball;
-  // the reference is then the nearest of those faces to c (ref_face is ignored), reported
-  // through ref_out (also set without `from`, unless the call fails early). Appends tree slots to `slots` (see slot_distance_sq / slot_face). Returns false,
-  // appending nothing, when the ball is too close to the surface (d_ref(c) ≤ 1.5 r) or more
-  // than max_candidates faces survive: the caller then queries point by point.
-  bool block_candidates(const Eigen::Vector3d& c, double r, int ref_face, std::vector<int>& slots,
-                        std::size_t max_candidates, const std::vector<int>* from = nullptr,
+  // face t is excluded (farther than the reference everywhere in the ball) when
+  //   ℓ_t(c) − d_ref(c) − r |u_t − u_ref| − r²/(2 (d_ref(c) − r)) > 0.
+  // ℓ_t(c) is the exact distance at c or, with `from`, the bound of an enclosing ball's
+  // candidate (its half-space): then only the survivors of that cheap test are measured.
+  // Nodes are tested like faces with their boxes (convex, nearer than their faces).
+  // Without `from`, the reference is ref_face (the nearest face to c) and the BVH is searched;
+  // with `from` (the answer for a ball or block containing c and all points that matter), the
+  // reference is the nearest of its faces to c and only they are tested. ref_out receives the
+  // reference face. Replaces `out` with the survivors, measured from c. Returns false (out
+  // then undefined) when the ball is too close to the surface (d_ref(c) ≤ 1.5 r) or more than
+  // max_candidates faces survive: the caller then splits the ball, uses the enclosing list, or
+  // queries point by point.
+  bool block_candidates(const Eigen::Vector3d& c, double r, int ref_face, CandidateList& out,
+                        std::size_t max_candidates, const CandidateList* from = nullptr,
                         int* ref_out = nullptr) const;
+  // Face-intrinsic lower bound, for a block of points at a time: each non-degenerate face is
+  // the intersection of its plane (unit normal n) with the three half-planes of its edges
+  // (in-plane outward unit normals m_i), so
+  //     d_t(p)² ≥ (n·p + o)² + max(0, m_0·p + o_0, m_1·p + o_1, m_2·p + o_2)²,
+  // exact in the face and edge regions (degenerate faces: bound 0); far from a face (where
+  // the edge lines bound little in its vertex regions) the list's half-space ℓ_t(p) takes
+  // over: the bound used is the larger. ListBounds holds these planes for one candidate list
+  // (structure of arrays).
+  struct ListBounds {
+    std::vector<int> slot;
+    std::vector<double> c[20];   // n, o, m_0, o_0, m_1, o_1, m_2, o_2 (x, y, z, offset each), then u, a
+    std::vector<double> lb2;     // scratch: the bounds at the current point
+  };
+  void load_bounds(const CandidateList& list, ListBounds& out) const;
+  // The exact minimum over the list of the squared distance to p (mm²), skipping faces whose
+  // bound is at least the best exact distance found so far + tol (mm, covers rounding), so
+  // the result is the same floating-point value as the minimum over every face of the list.
+  // The list must contain a nearest face of p. evaluations counts exact distances computed.
+  double nearest_in_list(const Eigen::Vector3d& p, ListBounds& list, double tol, long* evaluations = nullptr) const;
+  // Exact squared distance (mm²) from p to the face in tree slot `slot` (the same arithmetic
+  // as point_triangle_distance_sq on the mesh's face slot_face(slot)).
   double slot_distance_sq(const Eigen::Vector3d& p, int slot) const;
   int slot_face(int slot) const { return face_ids_[slot]; }
+  // Largest |coordinate| of any vertex (mm): scales the floating-point safety margins.
+  double coordinate_scale() const { return coord_scale_; }
 
   std::size_t face_count() const { return face_ids_.size(); }
   std::size_t node_count() const { return nodes_.size(); }
@@ -91,6 +150,8 @@ class TriangleBvh {
   std::vector<int> face_ids_;          // tree order -> mesh face
   std::vector<unsigned char> degenerate_;   // tree order: zero-area triangle
   std::vector<int> slot_of_face_;      // mesh face -> tree order
+  std::vector<double> planes_;         // tree order: 16 doubles, see ListBounds
+  double coord_scale_ = 0;
 };
 
 }  // namespace reg
