@@ -1,9 +1,11 @@
 // Benchmark of the distance-field filters (reg/sdf): dense mesh SDF, mask SDF, scaling.
 //   bench-sdf [--runs N] [--out DIR] [--quick] [--no-scaling]
-// Prints medians of N runs (default 5) and accuracy against brute force on a random sample
-// of voxels. With --out DIR it writes the inputs and our fields as raw little-endian arrays
-// (+ JSON) for tests/bench/sdf.sh, which runs the peers (OpenVDB, scipy) on the same data.
+// Prints medians of N runs (default 3) of wall-clock AND process CPU time (getrusage, all
+// threads), the load average, and accuracy against brute force on a random sample of voxels.
+// With --out DIR it writes the inputs and our fields as raw little-endian arrays (+ JSON) for
+// tests/bench/sdf.sh, which runs the peers (OpenVDB, scipy) on the same data.
 #include <omp.h>
+#include <sys/resource.h>
 
 #include <algorithm>
 #include <cmath>
@@ -30,15 +32,34 @@ double median(std::vector<double> v) {
   return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
 }
 
+double cpu_seconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
+std::string load_average() {
+  std::ifstream f("/proc/loadavg");
+  std::string a, b, c;
+  f >> a >> b >> c;
+  return a + " " + b + " " + c;
+}
+
+struct Times {
+  double wall = 0, cpu = 0;   // medians, seconds
+};
+
 template <class F>
-double time_median(int runs, F&& f) {
-  std::vector<double> t;
+Times time_median(int runs, F&& f) {
+  std::vector<double> w, c;
   for (int r = 0; r < runs; ++r) {
+    const double c0 = cpu_seconds();
     Timer timer;
     f();
-    t.push_back(timer.seconds());
+    w.push_back(timer.seconds());
+    c.push_back(cpu_seconds() - c0);
   }
-  return median(t);
+  return {median(w), median(c)};
 }
 
 Geometry cube(int n, double lo, double hi) {
@@ -61,7 +82,7 @@ void write_raw(const std::string& path, const T* data, std::size_t n) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  int runs = 5;
+  int runs = 3;
   bool quick = false, scaling = true;
   std::string out;
   for (int a = 1; a < argc; ++a) {
@@ -78,19 +99,21 @@ int main(int argc, char** argv) {
   nlohmann::json j;
   j["threads"] = omp_get_max_threads();
   j["runs"] = runs;
-  std::printf("bench-sdf: %d OpenMP threads, medians of %d runs (shared, noisy machine)\n\n", omp_get_max_threads(),
-              runs);
+  std::printf("bench-sdf: %d OpenMP threads, medians of %d runs (shared, noisy machine; load average %s)\n",
+              omp_get_max_threads(), runs, load_average().c_str());
+  std::printf("cpu = process CPU seconds (all threads); on an idle machine wall ~ cpu / threads\n\n");
+  j["load_average_start"] = load_average();
 
   // 1. Dense 128³ SDF of a closed 100k-triangle mesh.
   const TriangleMesh mesh = torus(100000);
   const Geometry g128 = cube(quick ? 64 : 128, -60, 60);
   MeshSdfResult res;
-  std::printf("%-44s %10s %12s %12s\n", "case", "median s", "voxels/s", "max err mm");
+  std::printf("%-44s %9s %9s %12s %12s\n", "case", "wall s", "cpu s", "voxels/cpu-s", "max err mm");
   for (SignMethod s : {SignMethod::Winding, SignMethod::Parity, SignMethod::None}) {
     MeshSdfParams p;
     p.sign = s;
     MeshSdfResult r;
-    const double t = time_median(runs, [&] { r = MeshDistanceField(p).run(mesh, g128); });
+    const Times t = time_median(runs, [&] { r = MeshDistanceField(p).run(mesh, g128); });
     // Accuracy on 400 random voxels against brute force (all faces) and the exact winding number.
     std::mt19937 rng(5);
     std::uniform_int_distribution<std::size_t> pick(0, g128.voxel_count() - 1);
@@ -112,8 +135,9 @@ int main(int argc, char** argv) {
     std::snprintf(name, sizeof name, "mesh SDF %d^3, %zu tri, sign %s", g128.size[0], mesh.faces.size(),
                   to_string(s).c_str());
     std::fflush(stdout);
-    std::printf("%-44s %10.3f %12.3g %12.2e  (sign errors %d/400)\n", name, t, g128.voxel_count() / t, err, sign_wrong);
-    j["mesh_sdf"][to_string(s)] = {{"seconds", t}, {"grid", g128.size[0]}, {"faces", mesh.faces.size()},
+    std::printf("%-44s %9.3f %9.3f %12.3g %12.2e  (sign errors %d/400)\n", name, t.wall, t.cpu,
+                g128.voxel_count() / t.cpu, err, sign_wrong);
+    j["mesh_sdf"][to_string(s)] = {{"seconds", t.wall}, {"cpu_seconds", t.cpu}, {"grid", g128.size[0]}, {"faces", mesh.faces.size()},
                                    {"max_error_mm", err}, {"sign_errors_of_400", sign_wrong},
                                    {"winding_evaluations", r.report.details["winding_evaluations"]}};
     if (s == SignMethod::Winding) res = r;
@@ -131,45 +155,45 @@ int main(int argc, char** argv) {
         mask.at(i, jj, k) = rho * rho + x.z() * x.z() < 15.0 * 15.0;
       }
   MaskSdfResult mres;
-  const double tm = time_median(runs, [&] { mres = mask_sdf(mask); });
+  const Times tm = time_median(runs, [&] { mres = mask_sdf(mask); });
   char name[96];
   std::snprintf(name, sizeof name, "mask SDF %d^3 (exact EDT)", nm);
-  std::printf("%-44s %10.3f %12.3g\n", name, tm, gm.voxel_count() / tm);
-  j["mask_sdf"] = {{"seconds", tm}, {"grid", nm}};
+  std::printf("%-44s %9.3f %9.3f %12.3g\n", name, tm.wall, tm.cpu, gm.voxel_count() / tm.cpu);
+  j["mask_sdf"] = {{"seconds", tm.wall}, {"cpu_seconds", tm.cpu}, {"grid", nm}};
 
-  // 3. Scaling: triangles at 64³, grid size at 100k triangles, mask size.
+  // 3. Scaling: triangles at 64³, grid size at 100k triangles, mask size (one run each).
   if (scaling) {
-  std::printf("\nscaling (winding sign, median of %d):\n%-12s %-10s %10s\n", std::max(1, runs / 2), "triangles", "grid",
-              "seconds");
-  const int sruns = std::max(1, runs / 2);
-  for (int faces : {1000, 10000, 100000, 400000}) {
-    if (quick && faces > 100000) continue;
-    const TriangleMesh m = torus(faces);
-    const Geometry g = cube(64, -60, 60);
-    const double t = time_median(sruns, [&] { MeshDistanceField().run(m, g); });
-    std::printf("%-12zu %-10s %10.3f\n", m.faces.size(), "64^3", t);
-    j["scaling_triangles"].push_back({{"faces", m.faces.size()}, {"grid", 64}, {"seconds", t}});
+    std::printf("\nscaling (winding sign, 1 run each):\n%-12s %-10s %9s %9s\n", "triangles", "grid", "wall s", "cpu s");
+    for (int faces : {1000, 10000, 100000, 400000}) {
+      if (quick && faces > 100000) continue;
+      const TriangleMesh m = torus(faces);
+      const Geometry g = cube(64, -60, 60);
+      const Times t = time_median(1, [&] { MeshDistanceField().run(m, g); });
+      std::printf("%-12zu %-10s %9.3f %9.3f\n", m.faces.size(), "64^3", t.wall, t.cpu);
+      j["scaling_triangles"].push_back({{"faces", m.faces.size()}, {"grid", 64}, {"seconds", t.wall}, {"cpu_seconds", t.cpu}});
+    }
+    for (int n : {32, 64, 128, 192}) {
+      if (quick && n > 64) continue;
+      const Geometry g = cube(n, -60, 60);
+      const Times t = time_median(1, [&] { MeshDistanceField().run(mesh, g); });
+      std::printf("%-12zu %-10s %9.3f %9.3f\n", mesh.faces.size(), (std::to_string(n) + "^3").c_str(), t.wall, t.cpu);
+      j["scaling_grid"].push_back({{"faces", mesh.faces.size()}, {"grid", n}, {"seconds", t.wall}, {"cpu_seconds", t.cpu}});
+    }
+    std::printf("\nmask SDF scaling (ball, 1 run each):\n%-12s %9s %9s\n", "grid", "wall s", "cpu s");
+    for (int n : {64, 128, 256}) {
+      if (quick && n > 128) continue;
+      const Geometry g = cube(n, -64, 64);
+      Mask m(g);
+      for (int k = 0; k < n; ++k)
+        for (int jj = 0; jj < n; ++jj)
+          for (int i = 0; i < n; ++i) m.at(i, jj, k) = g.voxel_world(i, jj, k).norm() < 50;
+      const Times t = time_median(1, [&] { mask_sdf(m); });
+      std::printf("%-12s %9.3f %9.3f\n", (std::to_string(n) + "^3").c_str(), t.wall, t.cpu);
+      j["scaling_mask"].push_back({{"grid", n}, {"seconds", t.wall}, {"cpu_seconds", t.cpu}});
+    }
   }
-  for (int n : {32, 64, 128, 192}) {
-    if (quick && n > 64) continue;
-    const Geometry g = cube(n, -60, 60);
-    const double t = time_median(sruns, [&] { MeshDistanceField().run(mesh, g); });
-    std::printf("%-12zu %-10s %10.3f\n", mesh.faces.size(), (std::to_string(n) + "^3").c_str(), t);
-    j["scaling_grid"].push_back({{"faces", mesh.faces.size()}, {"grid", n}, {"seconds", t}});
-  }
-  std::printf("\nmask SDF scaling:\n");
-  for (int n : {64, 128, 256}) {
-    if (quick && n > 128) continue;
-    const Geometry g = cube(n, -64, 64);
-    Mask m(g);
-    for (int k = 0; k < n; ++k)
-      for (int jj = 0; jj < n; ++jj)
-        for (int i = 0; i < n; ++i) m.at(i, jj, k) = g.voxel_world(i, jj, k).norm() < 50;
-    const double t = time_median(sruns, [&] { mask_sdf(m); });
-    std::printf("%-12s %10.3f\n", (std::to_string(n) + "^3").c_str(), t);
-    j["scaling_mask"].push_back({{"grid", n}, {"seconds", t}});
-  }
-  }
+  j["load_average_end"] = load_average();
+  std::printf("\nload average at the end: %s\n", load_average().c_str());
 
   if (!out.empty()) {
     std::vector<float> pts;

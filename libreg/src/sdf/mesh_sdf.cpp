@@ -156,13 +156,14 @@ struct BlockSweep {
   long list_voxels = 0;
   long exact_evaluations = 0;
 
-  void process(int i0, int j0, int k0, int s, const TriangleBvh::CandidateList* from, int level) {
+  // hint: a face near the block (the parent's reference) seeding the BVH query at the centre.
+  void process(int i0, int j0, int k0, int s, const TriangleBvh::CandidateList* from, int level, int hint_face = -1) {
     const int nx = grid.size[0], ny = grid.size[1], nz = grid.size[2];
     const int i1 = std::min(nx, i0 + s), j1 = std::min(ny, j0 + s), k1 = std::min(nz, k0 + s);
     if (i0 >= i1 || j0 >= j1 || k0 >= k1) return;
     const Eigen::Vector3d c = grid.to_world(Eigen::Vector3d(0.5 * (i0 + i1 - 1), 0.5 * (j0 + j1 - 1), 0.5 * (k0 + k1 - 1)));
     const double r = (grid.voxel_world(i0, j0, k0) - c).norm() * (1 + 1e-12);
-    int ref = from ? -1 : bvh.nearest(c).face;
+    int ref = from ? -1 : bvh.nearest(c, hint_face).face;
     TriangleBvh::CandidateList& list = lists[level];
     const std::size_t cap = s >= 8 ? 4096 : s >= 4 ? 2048 : 512;
     const bool ok = r > 0 && bvh.block_candidates(c, r, ref, list, cap, from, &ref);
@@ -172,10 +173,10 @@ struct BlockSweep {
         return;
       }
       if (s > 2) {
-        children(i0, j0, k0, s, nullptr, level);
+        children(i0, j0, k0, s, nullptr, level, ref);
         return;
       }
-      if (ref < 0) ref = bvh.nearest(c).face;
+      if (ref < 0) ref = bvh.nearest(c, hint_face).face;
       int hint = ref;
       for (int k = k0; k < k1; ++k)
         for (int j = j0; j < j1; ++j)
@@ -209,10 +210,10 @@ struct BlockSweep {
         }
   }
 
-  void children(int i0, int j0, int k0, int s, const TriangleBvh::CandidateList* from, int level) {
+  void children(int i0, int j0, int k0, int s, const TriangleBvh::CandidateList* from, int level, int hint_face = -1) {
     const int h = s / 2;
     for (int c = 0; c < 8; ++c)
-      process(i0 + ((c & 1) ? h : 0), j0 + ((c & 2) ? h : 0), k0 + ((c & 4) ? h : 0), h, from, level + 1);
+      process(i0 + ((c & 1) ? h : 0), j0 + ((c & 2) ? h : 0), k0 + ((c & 4) ? h : 0), h, from, level + 1, hint_face);
   }
 };
 
