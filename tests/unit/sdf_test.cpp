@@ -532,6 +532,14 @@ TEST(Isosurface, TorusAndBorderAndSdfRoundTrip) {
   EXPECT_TRUE(extract_isosurface(zero, p).mesh.faces.empty());
   zero.voxels[5] = std::nanf("");
   EXPECT_THROW(extract_isosurface(zero, p), Error);
+  // All-true and all-false masks: the padded grid's box (closed, Euler 2), and no surface.
+  const IsosurfaceResult full = mask_surface(Mask(g, 1));
+  const MeshTopology tf = analyse_topology(full.mesh, -1.0);
+  EXPECT_TRUE(tf.closed_manifold());
+  EXPECT_EQ(tf.euler_characteristic, 2);
+  EXPECT_GT(full.mesh.signed_volume(), 0.9 * 16 * 16 * 6 * 0.729);   // the box, edges cut by the Kuhn diagonals
+  EXPECT_LE(full.mesh.signed_volume(), 16 * 16 * 6 * 0.729 * (1 + 1e-9));
+  EXPECT_TRUE(mask_surface(Mask(g)).mesh.faces.empty());
 }
 
 TEST(LearningGrid, BoxOfTwoMeshesPlusMargin) {

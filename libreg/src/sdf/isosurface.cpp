@@ -107,7 +107,12 @@ IsosurfaceResult extract_isosurface(const ImageF& image, const IsosurfaceParams&
       fail("image: voxel " + std::to_string(v) + " is not finite; cannot extract a surface");
     smin = std::min(smin, sgn * (image.voxels[v] - params.iso));
   }
-  const double s_border = std::min(smin, -1e-6);   // beyond the grid: as far outside as anything
+  // Beyond the grid: as far outside as anything, or the given value (which must be outside).
+  double s_border = std::min(smin, -1e-6);
+  if (!std::isnan(params.border_value)) {
+    s_border = sgn * (params.border_value - params.iso);
+    require(s_border <= 0, "border value must lie outside the iso level");
+  }
   auto s_at = [&](int i, int j, int k) -> double {
     if (i < 0 || j < 0 || k < 0 || i >= nx || j >= ny || k >= nz) return s_border;
     return sgn * (image.at(i, j, k) - params.iso);
@@ -215,6 +220,7 @@ IsosurfaceResult mask_surface(const Mask& mask, int smoothing_iterations, bool p
   IsosurfaceParams p;
   p.iso = 0.5;
   p.inside_above = true;
+  p.border_value = 0.0;   // beyond the grid is outside: the surface lies half a voxel out
   p.smoothing_iterations = smoothing_iterations;
   p.preserve_volume = preserve_volume;
   IsosurfaceResult r = extract_isosurface(f, p, progress);

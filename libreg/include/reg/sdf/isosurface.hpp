@@ -10,6 +10,8 @@
 //
 // Optional smoothing: Taubin's λ|μ umbrella filter (Taubin 1995), then a uniform scaling
 // about the centroid that restores the enclosed volume of the unsmoothed surface.
+#include <limits>
+
 #include "reg/core/progress.hpp"
 #include "reg/core/report.hpp"
 #include "reg/image/image.hpp"
@@ -24,6 +26,9 @@ struct IsosurfaceParams {
   double lambda = 0.5;         // Taubin shrink step, in (0, 1)
   double mu = -0.53;           // Taubin inflate step, < −lambda
   bool preserve_volume = true; // rescale about the centroid to the unsmoothed volume
+  // Value assumed beyond the grid (it must count as outside); NaN: as far outside as the
+  // most outside voxel (at least just outside the iso value).
+  double border_value = std::numeric_limits<double>::quiet_NaN();
 };
 
 struct IsosurfaceResult {
