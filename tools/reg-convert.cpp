@@ -12,23 +12,6 @@
 #include "reg/io/nifti_io.hpp"
 #include "reg/io/transform_io.hpp"
 
-namespace {
-// A .vtu holds tets or (write_surface_vtu) triangles only.
-bool is_surface_vtu(const std::string& path) {
-  try {
-    reg::read_tet_mesh(path);
-    return false;
-  } catch (const reg::Error&) {
-  }
-  try {
-    reg::read_surface_vtu(path);
-    return true;
-  } catch (const reg::Error&) {
-    return false;
-  }
-}
-}  // namespace
-
 int main(int argc, char** argv) {
   regtool::Tool tool(
       "reg-convert",
@@ -99,7 +82,7 @@ int main(int argc, char** argv) {
       }
       case reg::DataKind::TetMesh: {
         reg::VtkData data;
-        if (input.ends_with(".vtu") && is_surface_vtu(input)) {  // a triangle surface in a .vtu
+        if (input.ends_with(".vtu") && reg::vtu_holds_surface(input)) {  // a triangle surface in a .vtu
           const reg::TriangleMesh m = reg::read_surface_vtu(input, &data);
           if (output.ends_with(".vtu"))
             reg::write_surface_vtu(output, m, data);

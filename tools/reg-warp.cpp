@@ -21,20 +21,6 @@ bool integral_int16(const reg::ImageF& img) {
     if (!(v == std::round(v)) || v < -32768 || v > 32767) return false;
   return true;
 }
-// A .vtu holds tets or (write_surface_vtu) triangles only.
-bool is_surface_vtu(const std::string& path) {
-  try {
-    reg::read_tet_mesh(path);
-    return false;
-  } catch (const reg::Error&) {
-  }
-  try {
-    reg::read_surface_vtu(path);
-    return true;
-  } catch (const reg::Error&) {
-    return false;
-  }
-}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -137,7 +123,7 @@ int main(int argc, char** argv) {
       j["vertices"] = w.vertex_count();
       j["signed_volume_before_mm3"] = mesh.signed_volume();
       j["signed_volume_after_mm3"] = w.signed_volume();
-    } else if (kind == reg::DataKind::TetMesh && input.ends_with(".vtu") && is_surface_vtu(input)) {
+    } else if (kind == reg::DataKind::TetMesh && input.ends_with(".vtu") && reg::vtu_holds_surface(input)) {
       if (!output.ends_with(".vtu")) reg::fail_file(output, "a warped .vtu surface is written as .vtu");
       reg::VtkData data;
       const reg::TriangleMesh mesh = reg::read_surface_vtu(input, &data);

@@ -302,6 +302,16 @@ TEST_F(IoTest, SurfaceVtuRoundTrip) {
   EXPECT_EQ(back.point_data["T"].values, d.point_data["T"].values);
 }
 
+TEST_F(IoTest, VtuSurfaceOrVolumeIsTold) {
+  write_surface_vtu(path("s.vtu"), tetrahedron_surface());
+  write_tet_mesh_vtu(path("t.vtu"), two_tets());
+  std::ofstream(path("bad.vtu")) << "<VTKFile type=\"UnstructuredGrid\"><Unstr";
+  EXPECT_TRUE(vtu_holds_surface(path("s.vtu")));
+  EXPECT_FALSE(vtu_holds_surface(path("t.vtu")));
+  EXPECT_FALSE(vtu_holds_surface(path("bad.vtu")));
+  EXPECT_FALSE(vtu_holds_surface(path("missing.vtu")));
+}
+
 // ------------------------------------------------------------------------- landmarks
 TEST_F(IoTest, LandmarkRoundTrips) {
   PointSet ps;

@@ -888,6 +888,17 @@ TetMesh read_tet_mesh(const std::string& path, VtkData* data) {
   return mesh;
 }
 
+bool vtu_holds_surface(const std::string& path) {
+  VtuFile f;
+  try {
+    f = parse_vtu(path);
+  } catch (const Error&) {
+    return false;  // the tet reader then names the problem
+  }
+  const auto has = [&](int type) { return std::count(f.types.begin(), f.types.end(), type) > 0; };
+  return !has(10) && !has(24) && has(5);
+}
+
 TriangleMesh read_surface_vtu(const std::string& path, VtkData* data) {
   const VtuFile f = parse_vtu(path);
   const auto cells = select_cells(f, {5});

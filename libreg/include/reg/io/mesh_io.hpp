@@ -66,6 +66,9 @@ void write_surface_vtu(const std::string& path, const TriangleMesh& mesh, const 
 
 // Triangles of a .vtu (VTK_TRIANGLE cells, e.g. as written by write_surface_vtu).
 TriangleMesh read_surface_vtu(const std::string& path, VtkData* data = nullptr);
+// True when a .vtu holds triangles and no tetrahedra (a surface, not a volume mesh);
+// false for tet meshes and for files that cannot be parsed (read_tet_mesh then says why).
+bool vtu_holds_surface(const std::string& path);
 
 bool is_triangle_mesh_path(const std::string& path);   // .ply .obj .stl .off (any case)
 bool is_tet_mesh_path(const std::string& path);        // .msh .vtu
