@@ -6,11 +6,7 @@
 set -uo pipefail
 BIN=$1 S=$2 SRC=$3
 rm -rf "$S" && mkdir -p "$S"
-PY=""
-for p in python3 /usr/bin/python3; do
-  if command -v "$p" >/dev/null && "$p" -c 'import nibabel, numpy' 2>/dev/null; then PY=$p; break; fi
-done
-[ -n "$PY" ] || { echo "FAIL: needs python3 with nibabel and numpy (scripts/setup.sh installs them)"; exit 1; }
+source "$SRC/tests/cli/lib/python.bash"
 D=$S/in O=$S/out
 mkdir -p "$O"
 "$PY" -W ignore "$SRC/tests/cli/make_inputs.py" "$D" || { echo "FAIL: make_inputs.py"; exit 1; }

@@ -8,6 +8,7 @@
 #include "reg/image/interpolate.hpp"
 #include "reg/phantom/known_warp.hpp"
 #include "reg/transform/jacobian.hpp"
+#include "small_phantom.hpp"
 
 using namespace reg;
 namespace pl = reg::phantom_label;
@@ -15,15 +16,7 @@ namespace pl = reg::phantom_label;
 namespace {
 
 BreastPhantomParams small_params() {
-  BreastPhantomParams p;
-  p.breast_radius_ml_mm = 45;
-  p.breast_radius_cc_mm = 40;
-  p.projection_mm = 50;
-  p.breast_centre_x_mm = 60;
-  p.medial_extent_mm = 25;
-  p.chest_wall_depth_mm = 12;
-  p.margin_mm = 6;
-  p.voxel_size_mm = {1.5, 1.5, 2.5};
+  BreastPhantomParams p = regtest::small_phantom_params();
   p.partial_volume = true;
   p.noise_sigma = 5;
   p.mesh_spacing_mm = 3.0;

@@ -9,6 +9,7 @@
 #include "reg/mesh/triangle_mesh.hpp"
 #include "reg/phantom/breast_phantom.hpp"
 #include "reg/phantom/isosurface.hpp"
+#include "small_phantom.hpp"
 
 using namespace reg;
 namespace pl = reg::phantom_label;
@@ -19,15 +20,7 @@ constexpr double kPi = 3.14159265358979323846;
 
 // A small, coarse phantom: quick under the sanitizers.
 BreastPhantomParams small_params() {
-  BreastPhantomParams p;
-  p.breast_radius_ml_mm = 45;
-  p.breast_radius_cc_mm = 40;
-  p.projection_mm = 50;
-  p.breast_centre_x_mm = 60;
-  p.medial_extent_mm = 25;
-  p.chest_wall_depth_mm = 12;
-  p.margin_mm = 6;
-  p.voxel_size_mm = {1.5, 1.5, 2.5};
+  BreastPhantomParams p = regtest::small_phantom_params();
   p.partial_volume = false;
   p.mesh_spacing_mm = 2.0;
   p.tumour_diameter_mm = 12;
