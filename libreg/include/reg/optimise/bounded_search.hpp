@@ -32,7 +32,8 @@ struct BoundedSearchParams {
   SearchAlgorithm algorithm = SearchAlgorithm::Bobyqa;
   int max_evaluations = 40;            // cap on evaluations (cached repeats do not count)
   double xtol_rel = 1e-3;              // stop when θ changes by less than this, relative
-  double ftol_rel = 1e-4;              // stop when Φ changes by less than this, relative
+  double ftol_rel = 1e-6;              // stop when Φ changes by less than this, relative (1e-4
+                                       // stops early where Φ hardly sees one parameter: bench-optimise)
   double initial_step_fraction = 0.2;  // first trust-region radius, as a fraction of the range
   double cache_resolution = 1e-6;      // relative θ agreement that counts as the same point
   FailurePolicy on_failure = FailurePolicy::Penalty;
