@@ -1,17 +1,16 @@
 #include "reg/image/degrade.hpp"
 
 #include <cmath>
-#include <random>
-
 #include "reg/core/error.hpp"
+#include "reg/core/random.hpp"
 
 namespace reg {
 
 ImageF bias_field(const Geometry& g, const DegradeParams& p) {
   require(std::isfinite(p.bias_amplitude) && std::abs(p.bias_amplitude) < 1, "bias amplitude must lie in (-1, 1)");
   require(p.bias_scale_mm > 0, "bias scale must be positive");
-  std::mt19937_64 rng(p.seed * 2654435761u + 17);
-  std::uniform_real_distribution<double> U(0, 1);
+  SplitMixRng rng(static_cast<std::uint64_t>(p.seed) * 2654435761u + 17);
+  const auto U = [](SplitMixRng& r) { return r.uniform(); };
   constexpr int kTerms = 4;
   Eigen::Vector3d k[kTerms];
   double phase[kTerms];
@@ -41,17 +40,15 @@ ImageF degrade_image(const ImageF& image, const DegradeParams& p) {
     for (std::size_t q = 0; q < out.voxels.size(); ++q) out.voxels[q] *= b.voxels[q];
   }
   if (p.noise_sigma > 0) {
-    // One generator per slice seeded from (seed, slice): identical for any thread count.
-    const Geometry& g = image.geometry;
-    const std::size_t slice = static_cast<std::size_t>(g.size[0]) * g.size[1];
+    // Two normals hashed from (seed, voxel): identical for any thread count and platform.
+    const std::uint64_t seed = splitmix64(static_cast<std::uint64_t>(p.seed) ^ 0x5269636961ull);
+    const auto n = static_cast<std::ptrdiff_t>(out.voxels.size());
 #pragma omp parallel for schedule(static)
-    for (int k = 0; k < g.size[2]; ++k) {
-      std::mt19937_64 rng(p.seed * 1000003u + static_cast<std::uint64_t>(k));
-      std::normal_distribution<double> N(0, p.noise_sigma);
-      for (std::size_t q = k * slice; q < (k + 1) * slice; ++q) {
-        const double re = out.voxels[q] + N(rng), im = N(rng);
-        out.voxels[q] = static_cast<float>(std::sqrt(re * re + im * im));
-      }
+    for (std::ptrdiff_t q = 0; q < n; ++q) {
+      double n1, n2;
+      hashed_normals(seed, static_cast<std::uint64_t>(q), n1, n2);
+      const double re = out.voxels[q] + p.noise_sigma * n1, im = p.noise_sigma * n2;
+      out.voxels[q] = static_cast<float>(std::sqrt(re * re + im * im));
     }
   }
   return out;

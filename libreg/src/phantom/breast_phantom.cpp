@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "reg/core/error.hpp"
+#include "reg/core/random.hpp"
 #include "reg/core/timer.hpp"
 #include <array>
 
@@ -29,36 +30,7 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-// splitmix64: a fully specified generator, so phantoms are identical on every platform
-// (std::normal_distribution is not specified bit-for-bit).
-inline std::uint64_t splitmix64(std::uint64_t x) {
-  x += 0x9E3779B97F4A7C15ull;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
-  return x ^ (x >> 31);
-}
-
-struct Rng {
-  std::uint64_t state;
-  explicit Rng(std::uint64_t seed) : state(splitmix64(seed)) {}
-  std::uint64_t next() { return state = splitmix64(state); }
-  double uniform() { return (next() >> 11) * (1.0 / 9007199254740992.0); }   // [0,1)
-  double normal() {
-    const double u1 = 1.0 - uniform(), u2 = uniform();
-    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2 * kPi * u2);
-  }
-};
-
-// Two standard normal numbers from a (seed, index) pair: thread-count independent noise.
-inline void hashed_normals(std::uint64_t seed, std::uint64_t index, double& n1, double& n2) {
-  const std::uint64_t a = splitmix64(seed ^ splitmix64(index * 2 + 1));
-  const std::uint64_t b = splitmix64(a ^ 0x5851F42D4C957F2Dull);
-  const double u1 = 1.0 - (a >> 11) * (1.0 / 9007199254740992.0);
-  const double u2 = (b >> 11) * (1.0 / 9007199254740992.0);
-  const double r = std::sqrt(-2.0 * std::log(u1));
-  n1 = r * std::cos(2 * kPi * u2);
-  n2 = r * std::sin(2 * kPi * u2);
-}
+using Rng = SplitMixRng;
 
 // Polynomial smooth minimum (Quilez): equals min(a,b) when |a−b| ≥ k.
 inline double smooth_min(double a, double b, double k) {

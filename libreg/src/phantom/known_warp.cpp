@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "reg/core/error.hpp"
+#include "reg/core/random.hpp"
 #include "reg/core/timer.hpp"
 #include "reg/image/interpolate.hpp"
 
@@ -24,21 +25,7 @@ inline double wendland_slope(double t) {   // dψ/dt
   return -20 * t * s * s * s;
 }
 
-inline std::uint64_t splitmix64(std::uint64_t x) {
-  x += 0x9E3779B97F4A7C15ull;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
-  return x ^ (x >> 31);
-}
-struct Rng {
-  std::uint64_t state;
-  explicit Rng(std::uint64_t seed) : state(splitmix64(seed)) {}
-  double uniform() { return ((state = splitmix64(state)) >> 11) * (1.0 / 9007199254740992.0); }
-  double normal() {
-    const double u1 = 1.0 - uniform(), u2 = uniform();
-    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2 * 3.14159265358979323846 * u2);
-  }
-};
+using Rng = SplitMixRng;
 
 // Quintic smoothstep: 0 for s ≤ 0, 1 for s ≥ 1, C2; max slope 1.875 at s = 1/2.
 inline double smoothstep(double s, double* slope) {
