@@ -1,5 +1,6 @@
 #include "reg/image/interpolate.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 namespace reg {
@@ -11,26 +12,32 @@ double outside_value(const OutsidePolicy& p) {
   return p.mode == Outside::NaN ? std::numeric_limits<double>::quiet_NaN() : p.value;
 }
 
-}  // namespace
+template <class T>
+T lerp(const T& a, const T& b, double t) {
+  return a * (1 - t) + b * t;
+}
 
-double sample_linear_index(const ImageF& image, const Eigen::Vector3d& idx_in, OutsidePolicy outside) {
-  const auto& s = image.geometry.size;
-  Eigen::Vector3d idx = idx_in;
-  if (!image.geometry.inside_index(idx)) {
-    if (outside.mode != Outside::Nearest) return outside_value(outside);
-  }
+// Trilinear interpolation at a continuous index, clamped to the grid; `at(i, j, k)` gives
+// the voxel value as a T (double or Eigen::Vector3d).
+template <class T, class Size, class At>
+T trilinear(const Size& s, Eigen::Vector3d idx, const At& at) {
   for (int d = 0; d < 3; ++d) idx[d] = std::clamp(idx[d], 0.0, static_cast<double>(s[d] - 1));
   const int i0 = clampi(static_cast<int>(std::floor(idx[0])), 0, s[0] - 1);
   const int j0 = clampi(static_cast<int>(std::floor(idx[1])), 0, s[1] - 1);
   const int k0 = clampi(static_cast<int>(std::floor(idx[2])), 0, s[2] - 1);
   const int i1 = std::min(i0 + 1, s[0] - 1), j1 = std::min(j0 + 1, s[1] - 1), k1 = std::min(k0 + 1, s[2] - 1);
   const double fx = idx[0] - i0, fy = idx[1] - j0, fz = idx[2] - k0;
-  auto v = [&](int i, int j, int k) { return static_cast<double>(image.at(i, j, k)); };
-  const double c00 = v(i0, j0, k0) * (1 - fx) + v(i1, j0, k0) * fx;
-  const double c10 = v(i0, j1, k0) * (1 - fx) + v(i1, j1, k0) * fx;
-  const double c01 = v(i0, j0, k1) * (1 - fx) + v(i1, j0, k1) * fx;
-  const double c11 = v(i0, j1, k1) * (1 - fx) + v(i1, j1, k1) * fx;
-  return (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz;
+  const T c00 = lerp<T>(at(i0, j0, k0), at(i1, j0, k0), fx), c10 = lerp<T>(at(i0, j1, k0), at(i1, j1, k0), fx);
+  const T c01 = lerp<T>(at(i0, j0, k1), at(i1, j0, k1), fx), c11 = lerp<T>(at(i0, j1, k1), at(i1, j1, k1), fx);
+  return lerp<T>(lerp<T>(c00, c10, fy), lerp<T>(c01, c11, fy), fz);
+}
+
+}  // namespace
+
+double sample_linear_index(const ImageF& image, const Eigen::Vector3d& idx, OutsidePolicy outside) {
+  if (!image.geometry.inside_index(idx) && outside.mode != Outside::Nearest) return outside_value(outside);
+  const auto v = [&](int i, int j, int k) { return static_cast<double>(image.at(i, j, k)); };
+  return trilinear<double>(image.geometry.size, idx, v);
 }
 
 double sample_linear(const ImageF& image, const Eigen::Vector3d& world, OutsidePolicy outside) {
@@ -38,21 +45,10 @@ double sample_linear(const ImageF& image, const Eigen::Vector3d& world, OutsideP
 }
 
 Eigen::Vector3d sample_field(const DisplacementField& field, const Eigen::Vector3d& world, bool clamp_outside) {
-  const auto& s = field.geometry.size;
-  Eigen::Vector3d idx = field.geometry.to_index(world);
+  const Eigen::Vector3d idx = field.geometry.to_index(world);
   if (!field.geometry.inside_index(idx) && !clamp_outside) return Eigen::Vector3d::Zero();
-  for (int d = 0; d < 3; ++d) idx[d] = std::clamp(idx[d], 0.0, static_cast<double>(s[d] - 1));
-  const int i0 = clampi(static_cast<int>(std::floor(idx[0])), 0, s[0] - 1);
-  const int j0 = clampi(static_cast<int>(std::floor(idx[1])), 0, s[1] - 1);
-  const int k0 = clampi(static_cast<int>(std::floor(idx[2])), 0, s[2] - 1);
-  const int i1 = std::min(i0 + 1, s[0] - 1), j1 = std::min(j0 + 1, s[1] - 1), k1 = std::min(k0 + 1, s[2] - 1);
-  const double fx = idx[0] - i0, fy = idx[1] - j0, fz = idx[2] - k0;
-  auto v = [&](int i, int j, int k) { return field.at(i, j, k).cast<double>(); };
-  const Eigen::Vector3d c00 = v(i0, j0, k0) * (1 - fx) + v(i1, j0, k0) * fx;
-  const Eigen::Vector3d c10 = v(i0, j1, k0) * (1 - fx) + v(i1, j1, k0) * fx;
-  const Eigen::Vector3d c01 = v(i0, j0, k1) * (1 - fx) + v(i1, j0, k1) * fx;
-  const Eigen::Vector3d c11 = v(i0, j1, k1) * (1 - fx) + v(i1, j1, k1) * fx;
-  return (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz;
+  const auto v = [&](int i, int j, int k) -> Eigen::Vector3d { return field.at(i, j, k).cast<double>(); };
+  return trilinear<Eigen::Vector3d>(field.geometry.size, idx, v);
 }
 
 Eigen::Vector3d gradient_linear(const ImageF& image, const Eigen::Vector3d& world) {
