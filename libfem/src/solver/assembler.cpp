@@ -7,6 +7,7 @@
 
 #include "fem/element/tet_element.hpp"
 #include "reg/core/error.hpp"
+#include "reg/core/timer.hpp"
 
 namespace fem {
 
@@ -222,30 +223,54 @@ Assembler::Assembler(const FeModel& model) : model_(model) {
       pair_block_[e * local_pairs_.size() + k] = pattern_.block(a, b);
     }
 
-  // Greedy element colouring (no two elements of one colour share a node).
-  std::vector<std::vector<int>> node_elems(nn);
-  for (std::size_t e = 0; e < ne; ++e)
-    for (int a = 0; a < npe_; ++a) node_elems[model.node_of(e, a)].push_back(static_cast<int>(e));
-  std::vector<int> colour(ne, -1), stamp;
-  int ncol = 0;
-  for (std::size_t e = 0; e < ne; ++e) {
-    for (int a = 0; a < npe_; ++a)
-      for (int o : node_elems[model.node_of(e, a)])
-        if (colour[o] >= 0) {
-          if (static_cast<int>(stamp.size()) <= colour[o]) stamp.resize(colour[o] + 1, -1);
-          stamp[colour[o]] = static_cast<int>(e);
-        }
-    int c = 0;
-    while (c < static_cast<int>(stamp.size()) && stamp[c] == static_cast<int>(e)) ++c;
-    colour[e] = c;
-    ncol = std::max(ncol, c + 1);
+  // Gather lists: each node's element corners, each column node's element pairs (the pair's
+  // larger node), each node's pressure-node patches; all in increasing element / p order.
+  {
+    const int npairs = static_cast<int>(local_pairs_.size());
+    node_slot_ptr_.assign(nn + 1, 0);
+    col_pair_ptr_.assign(nn + 1, 0);
+    for (std::size_t e = 0; e < ne; ++e) {
+      for (int a = 0; a < npe_; ++a) ++node_slot_ptr_[model.node_of(e, a) + 1];
+      for (int k = 0; k < npairs; ++k)
+        ++col_pair_ptr_[std::max(model.node_of(e, local_pairs_[k].first), model.node_of(e, local_pairs_[k].second)) +
+                        1];
+    }
+    for (int n = 0; n < nn; ++n) {
+      node_slot_ptr_[n + 1] += node_slot_ptr_[n];
+      col_pair_ptr_[n + 1] += col_pair_ptr_[n];
+    }
+    node_slot_.resize(node_slot_ptr_[nn]);
+    col_pair_.resize(col_pair_ptr_[nn]);
+    std::vector<int> f1(node_slot_ptr_.begin(), node_slot_ptr_.end() - 1), f2(col_pair_ptr_.begin(), col_pair_ptr_.end() - 1);
+    for (std::size_t e = 0; e < ne; ++e) {
+      for (int a = 0; a < npe_; ++a) node_slot_[f1[model.node_of(e, a)]++] = static_cast<int>(e * npe_ + a);
+      for (int k = 0; k < npairs; ++k)
+        col_pair_[f2[std::max(model.node_of(e, local_pairs_[k].first), model.node_of(e, local_pairs_[k].second))]++] =
+            static_cast<int>(e * npairs + k);
+    }
+    if (anp_) {
+      const int np = static_cast<int>(pnode_volume_.size());
+      node_pn_ptr_.assign(nn + 1, 0);
+      for (int q = 0; q < np; ++q)
+        for (int k = pnode_node_ptr_[q]; k < pnode_node_ptr_[q + 1]; ++k) ++node_pn_ptr_[pnode_nodes_[k] + 1];
+      for (int n = 0; n < nn; ++n) node_pn_ptr_[n + 1] += node_pn_ptr_[n];
+      node_pn_.resize(node_pn_ptr_[nn]);
+      std::vector<int> f3(node_pn_ptr_.begin(), node_pn_ptr_.end() - 1);
+      for (int q = 0; q < np; ++q)
+        for (int k = pnode_node_ptr_[q]; k < pnode_node_ptr_[q + 1]; ++k) node_pn_[f3[pnode_nodes_[k]]++] = q;
+      Je_.resize(ne);
+      pbar_.resize(ne);
+      pU_.resize(np);
+      pdU_.resize(np);
+      pd2U_.resize(np);
+      p_ok_.resize(np);
+      gp_buf_.resize(3 * static_cast<std::size_t>(pnode_node_ptr_[np]));
+    }
   }
-  colour_ptr_.assign(ncol + 1, 0);
-  for (int c : colour) ++colour_ptr_[c + 1];
-  for (int c = 0; c < ncol; ++c) colour_ptr_[c + 1] += colour_ptr_[c];
-  colour_elements_.resize(ne);
-  std::vector<int> fill(colour_ptr_.begin(), colour_ptr_.end() - 1);
-  for (std::size_t e = 0; e < ne; ++e) colour_elements_[fill[colour[e]]++] = static_cast<int>(e);
+  fe_buf_.resize(ne * npe_ * 3);
+  elem_energy_.resize(ne);
+  elem_minJ_.resize(ne);
+  elem_ok_.resize(ne);
 
   constrained_.assign(3 * nn, 0);
   for (const auto& c : model.constraints) constrained_.at(c.dof) = 1;
@@ -253,161 +278,187 @@ Assembler::Assembler(const FeModel& model) : model_(model) {
 
 Evaluation Assembler::evaluate(const Eigen::VectorXd& u, double lambda, Eigen::VectorXd* residual,
                                std::vector<double>* tangent) const {
+  const reg::Timer timer;
+  struct Count {
+    Counters& c;
+    const reg::Timer& t;
+    bool K;
+    ~Count() { (K ? c.tangent_seconds : c.residual_seconds) += t.seconds(), ++(K ? c.tangents : c.residuals); }
+  } count{counters_, timer, tangent != nullptr};
   Evaluation ev;
   const std::size_t ne = model_.element_count();
   const bool want_K = tangent != nullptr;
   if (residual) residual->setZero(pattern_.dofs);
   if (want_K) tangent->assign(pattern_.nonzeros(), 0.0);
-  std::vector<double> elem_energy(ne, 0.0), elem_minJ(ne, 1.0);
-  std::vector<char> elem_ok(ne, 1);
+  if (want_K && ke_buf_.empty()) ke_buf_.resize(ne * local_pairs_.size() * 9);  // first tangent only
+  const int nn = static_cast<int>(model_.node_count());
+  const long nel = static_cast<long>(ne);
 
   // Averaged nodal pressure: element J, nodal J̄, U', U''.
-  std::vector<double> Je, pbar, pU, pdU, pd2U;
   if (anp_) {
-    Je.resize(ne);
-#pragma omp parallel for schedule(static) if (ne > 4096)
-    for (long e = 0; e < static_cast<long>(ne); ++e) {
+#pragma omp parallel for schedule(static)
+    for (long e = 0; e < nel; ++e) {
       const double* g = grad_.data() + e * 12;
       Eigen::Matrix3d F = Eigen::Matrix3d::Identity();
       for (int a = 0; a < 4; ++a)
         for (int J = 0; J < 3; ++J) F.col(J) += u.segment<3>(3 * model_.node_of(e, a)) * g[3 * a + J];
       const Material& mat = model_.materials[model_.element_material[e]];
-      Je[e] = mat.model == MaterialModel::LinearElastic ? F.trace() - 2.0 : F.determinant();
+      Je_[e] = mat.model == MaterialModel::LinearElastic ? F.trace() - 2.0 : F.determinant();
     }
     const int np = static_cast<int>(pnode_volume_.size());
-    pU.resize(np);
-    pdU.resize(np);
-    pd2U.resize(np);
-    std::vector<char> p_ok(np, 1);
-#pragma omp parallel for schedule(static) if (np > 4096)
+#pragma omp parallel for schedule(static)
     for (int p = 0; p < np; ++p) {
       double s = 0;
       for (int k = pnode_elem_ptr_[p]; k < pnode_elem_ptr_[p + 1]; ++k)
-        s += weight_[pnode_elems_[k]] / 4.0 * Je[pnode_elems_[k]];
+        s += weight_[pnode_elems_[k]] / 4.0 * Je_[pnode_elems_[k]];
       const double Jbar = s / pnode_volume_[p];
       Material mat = model_.materials[pnode_material_[p]];
       if (mat.model == MaterialModel::LinearElastic) mat.volumetric = VolumetricForm::Quadratic;
-      if (!volumetric_energy(mat, Jbar, pU[p], pdU[p], pd2U[p]) ||
-          (mat.model == MaterialModel::NeoHookean && !(Jbar > 0)))
-        p_ok[p] = 0;
+      p_ok_[p] = volumetric_energy(mat, Jbar, pU_[p], pdU_[p], pd2U_[p]) &&
+                 !(mat.model == MaterialModel::NeoHookean && !(Jbar > 0));
     }
     for (int p = 0; p < np; ++p)
-      if (!p_ok[p]) {
+      if (!p_ok_[p]) {
         ev.ok = false;
         ev.bad_element = pnode_elems_[pnode_elem_ptr_[p]];
         return ev;
       }
-    pbar.resize(ne);
-    for (std::size_t e = 0; e < ne; ++e) {
+#pragma omp parallel for schedule(static)
+    for (long e = 0; e < nel; ++e) {
       double s = 0;
-      for (int a = 0; a < 4; ++a) s += pdU[element_pnode_[e * 4 + a]];
-      pbar[e] = s / 4.0;
+      for (int a = 0; a < 4; ++a) s += pdU_[element_pnode_[e * 4 + a]];
+      pbar_[e] = s / 4.0;
     }
   }
 
+  // Element kernels into the buffers: force with the body load, tangent blocks in node order.
   const std::size_t npairs = local_pairs_.size();
-  for (int c = 0; c + 1 < static_cast<int>(colour_ptr_.size()); ++c) {
-#pragma omp parallel for schedule(static) if (colour_ptr_[c + 1] - colour_ptr_[c] > 512)
-    for (int ci = colour_ptr_[c]; ci < colour_ptr_[c + 1]; ++ci) {
-      const int e = colour_elements_[ci];
-      const Material& mat = model_.materials[model_.element_material[e]];
-      double W = 0, minJ = 1;
-      bool ok;
-      auto finish = [&](auto& f, auto& K, int npe) {
-        for (int a = 0; a < npe; ++a) {
-          const int n = model_.node_of(e, a);
-          if (residual) {
-            Eigen::Vector3d fe = f.template segment<3>(3 * a);
-            double N[10] = {0};
-            for (int q = 0; q < nq_; ++q) {
-              const double w = weight_[e * nq_ + q] * shape_[(e * nq_ + q) * npe_ + a];
-              N[0] += w;
-            }
-            fe -= lambda * N[0] * Eigen::Vector3d(body_[3 * e], body_[3 * e + 1], body_[3 * e + 2]);
-            residual->segment<3>(3 * n) += fe;
-          }
-        }
-        if (want_K)
-          for (std::size_t k = 0; k < npairs; ++k) {
-            int p = local_pairs_[k].first, q = local_pairs_[k].second;
-            int a = model_.node_of(e, p), b = model_.node_of(e, q);
-            if (a > b) {
-              std::swap(a, b);
-              std::swap(p, q);
-            }
-            scatter_block(pattern_, tangent->data(), a, b, pair_block_[e * npairs + k],
-                          K.template block<3, 3>(3 * p, 3 * q));
-          }
-      };
-      if (npe_ == 4) {
-        Eigen::Vector3d ue[4];
-        for (int a = 0; a < 4; ++a) ue[a] = u.segment<3>(3 * model_.node_of(e, a));
-        Eigen::Matrix<double, 12, 1> f;
-        Eigen::Matrix<double, 12, 12> K;
-        ok = element_kernel<4>(mat, 1, grad_.data() + e * 12, weight_.data() + e, ue, anp_, anp_ ? pbar[e] : 0.0,
-                               want_K, W, f, K, minJ);
-        if (ok) finish(f, K, 4);
-      } else {
-        Eigen::Vector3d ue[10];
-        for (int a = 0; a < 10; ++a) ue[a] = u.segment<3>(3 * model_.node_of(e, a));
-        Eigen::Matrix<double, 30, 1> f;
-        Eigen::Matrix<double, 30, 30> K;
-        ok = element_kernel<10>(mat, nq_, grad_.data() + static_cast<std::size_t>(e) * nq_ * 30,
-                                weight_.data() + static_cast<std::size_t>(e) * nq_, ue, false, 0.0, want_K, W, f, K,
-                                minJ);
-        if (ok) finish(f, K, 10);
+#pragma omp parallel for schedule(dynamic, 256)
+  for (long e = 0; e < nel; ++e) {
+    const Material& mat = model_.materials[model_.element_material[e]];
+    double W = 0, minJ = 1;
+    bool ok;
+    auto store = [&](auto& f, auto& K, int npe) {
+      double* fe = fe_buf_.data() + static_cast<std::size_t>(e) * npe * 3;
+      for (int a = 0; a < npe; ++a) {
+        double Nw = 0;
+        for (int q = 0; q < nq_; ++q) Nw += weight_[e * nq_ + q] * shape_[(e * nq_ + q) * npe_ + a];
+        for (int k = 0; k < 3; ++k) fe[3 * a + k] = f[3 * a + k] - lambda * Nw * body_[3 * e + k];
       }
-      elem_ok[e] = ok;
-      elem_energy[e] = W;
-      elem_minJ[e] = minJ;
+      if (want_K)
+        for (std::size_t k = 0; k < npairs; ++k) {
+          int p = local_pairs_[k].first, q = local_pairs_[k].second;
+          if (model_.node_of(e, p) > model_.node_of(e, q)) std::swap(p, q);
+          double* blk = ke_buf_.data() + (static_cast<std::size_t>(e) * npairs + k) * 9;
+          for (int j = 0; j < 3; ++j)
+            for (int i = 0; i < 3; ++i) blk[i + 3 * j] = K(3 * p + i, 3 * q + j);
+        }
+    };
+    if (npe_ == 4) {
+      Eigen::Vector3d ue[4];
+      for (int a = 0; a < 4; ++a) ue[a] = u.segment<3>(3 * model_.node_of(e, a));
+      Eigen::Matrix<double, 12, 1> f;
+      Eigen::Matrix<double, 12, 12> K;
+      ok = element_kernel<4>(mat, 1, grad_.data() + e * 12, weight_.data() + e, ue, anp_, anp_ ? pbar_[e] : 0.0,
+                             want_K, W, f, K, minJ);
+      if (ok) store(f, K, 4);
+    } else {
+      Eigen::Vector3d ue[10];
+      for (int a = 0; a < 10; ++a) ue[a] = u.segment<3>(3 * model_.node_of(e, a));
+      Eigen::Matrix<double, 30, 1> f;
+      Eigen::Matrix<double, 30, 30> K;
+      ok = element_kernel<10>(mat, nq_, grad_.data() + static_cast<std::size_t>(e) * nq_ * 30,
+                              weight_.data() + static_cast<std::size_t>(e) * nq_, ue, false, 0.0, want_K, W, f, K,
+                              minJ);
+      if (ok) store(f, K, 10);
     }
+    elem_ok_[e] = ok;
+    elem_energy_[e] = W;
+    elem_minJ_[e] = minJ;
   }
   for (std::size_t e = 0; e < ne; ++e) {
-    if (!elem_ok[e]) {
+    if (!elem_ok_[e]) {
       ev.ok = false;
       ev.bad_element = static_cast<int>(e);
-      ev.min_J = std::min(ev.min_J, elem_minJ[e]);
+      ev.min_J = std::min(ev.min_J, elem_minJ_[e]);
       return ev;
     }
-    ev.energy += elem_energy[e];
-    ev.min_J = std::min(ev.min_J, elem_minJ[e]);
+    ev.energy += elem_energy_[e];
+    ev.min_J = std::min(ev.min_J, elem_minJ_[e]);
   }
 
-  if (anp_) {
-    const int np = static_cast<int>(pnode_volume_.size());
-    for (int p = 0; p < np; ++p) ev.energy += pnode_volume_[p] * pU[p];
-    if (want_K) {
-      // Σ_p V_p U'' g_p g_pᵀ with g_p = Σ_{e∋p} (V_e/4)/V_p ∂J_e/∂x over the patch nodes.
-      std::vector<Eigen::Vector3d> gp;
-      for (int p = 0; p < np; ++p) {
-        const int n0 = pnode_node_ptr_[p], m = pnode_node_ptr_[p + 1] - n0;
-        gp.assign(m, Eigen::Vector3d::Zero());
-        for (int k = pnode_elem_ptr_[p]; k < pnode_elem_ptr_[p + 1]; ++k) {
-          const int e = pnode_elems_[k];
-          const double* g = grad_.data() + e * 12;
-          const double s = weight_[e] / 4.0 / pnode_volume_[p];
-          const Material& mat = model_.materials[model_.element_material[e]];
-          Eigen::Matrix3d F = Eigen::Matrix3d::Identity();
-          for (int a = 0; a < 4; ++a)
-            for (int J = 0; J < 3; ++J) F.col(J) += u.segment<3>(3 * model_.node_of(e, a)) * g[3 * a + J];
-          const bool lin = mat.model == MaterialModel::LinearElastic;
-          const Eigen::Matrix3d H = lin ? Eigen::Matrix3d::Identity() : Eigen::Matrix3d(F.inverse().transpose());
-          const double J = lin ? 1.0 : F.determinant();
-          for (int a = 0; a < 4; ++a)
-            gp[pnode_local_[4 * k + a]] += (s * J) * (H * Eigen::Vector3d(g[3 * a], g[3 * a + 1], g[3 * a + 2]));
-        }
-        const double c = pnode_volume_[p] * pd2U[p];
-        for (int jb = 0; jb < m; ++jb) {
-          const int b = pnode_nodes_[n0 + jb];
-          for (int ia = 0; ia <= jb; ++ia) {
-            const int a = pnode_nodes_[n0 + ia];
-            const Eigen::Matrix3d blk = c * gp[ia] * gp[jb].transpose();
-            scatter_block(pattern_, tangent->data(), a, b, pattern_.block(a, b), blk);
-          }
+  // ∂J̄_p/∂x over each patch (tangent of the nodal volumetric energy).
+  const int np = anp_ ? static_cast<int>(pnode_volume_.size()) : 0;
+  if (anp_ && want_K) {
+#pragma omp parallel for schedule(dynamic, 64)
+    for (int p = 0; p < np; ++p) {
+      const int n0 = pnode_node_ptr_[p], m = pnode_node_ptr_[p + 1] - n0;
+      double* gp = gp_buf_.data() + 3 * static_cast<std::size_t>(n0);
+      std::fill_n(gp, 3 * m, 0.0);
+      for (int k = pnode_elem_ptr_[p]; k < pnode_elem_ptr_[p + 1]; ++k) {
+        const int e = pnode_elems_[k];
+        const double* g = grad_.data() + e * 12;
+        const double s = weight_[e] / 4.0 / pnode_volume_[p];
+        const Material& mat = model_.materials[model_.element_material[e]];
+        Eigen::Matrix3d F = Eigen::Matrix3d::Identity();
+        for (int a = 0; a < 4; ++a)
+          for (int J = 0; J < 3; ++J) F.col(J) += u.segment<3>(3 * model_.node_of(e, a)) * g[3 * a + J];
+        const bool lin = mat.model == MaterialModel::LinearElastic;
+        const Eigen::Matrix3d H = lin ? Eigen::Matrix3d::Identity() : Eigen::Matrix3d(F.inverse().transpose());
+        const double J = lin ? 1.0 : F.determinant();
+        for (int a = 0; a < 4; ++a) {
+          const Eigen::Vector3d v = (s * J) * (H * Eigen::Vector3d(g[3 * a], g[3 * a + 1], g[3 * a + 2]));
+          double* t = gp + 3 * pnode_local_[4 * k + a];
+          for (int i = 0; i < 3; ++i) t[i] += v[i];
         }
       }
     }
   }
+
+  // Gathers, each node / column owned by one thread, contributions summed in a fixed order.
+  if (residual) {
+    double* r = residual->data();
+#pragma omp parallel for schedule(static)
+    for (int n = 0; n < nn; ++n)
+      for (int k = node_slot_ptr_[n]; k < node_slot_ptr_[n + 1]; ++k) {
+        const double* fe = fe_buf_.data() + 3 * static_cast<std::size_t>(node_slot_[k]);
+        for (int i = 0; i < 3; ++i) r[3 * n + i] += fe[i];
+      }
+  }
+  if (want_K) {
+    double* values = tangent->data();
+#pragma omp parallel for schedule(dynamic, 64)
+    for (int b = 0; b < nn; ++b) {
+      for (int k = col_pair_ptr_[b]; k < col_pair_ptr_[b + 1]; ++k) {
+        const int slot = col_pair_[k];
+        const int e = slot / static_cast<int>(npairs), pr = slot % static_cast<int>(npairs);
+        const int a = std::min(model_.node_of(e, local_pairs_[pr].first), model_.node_of(e, local_pairs_[pr].second));
+        const Eigen::Map<const Eigen::Matrix3d> blk(ke_buf_.data() + static_cast<std::size_t>(slot) * 9);
+        scatter_block(pattern_, values, a, b, pair_block_[slot], blk);
+      }
+      if (!anp_) continue;
+      const int r0 = pattern_.node_ptr[b], r1 = pattern_.node_ptr[b + 1];
+      for (int k = node_pn_ptr_[b]; k < node_pn_ptr_[b + 1]; ++k) {
+        const int p = node_pn_[k];
+        const int n0 = pnode_node_ptr_[p], m = pnode_node_ptr_[p + 1] - n0;
+        const double c = pnode_volume_[p] * pd2U_[p];
+        const double* gp = gp_buf_.data() + 3 * static_cast<std::size_t>(n0);
+        const int jb = static_cast<int>(std::lower_bound(pnode_nodes_.begin() + n0, pnode_nodes_.begin() + n0 + m, b) -
+                                        (pnode_nodes_.begin() + n0));
+        const Eigen::Vector3d gb = c * Eigen::Vector3d(gp[3 * jb], gp[3 * jb + 1], gp[3 * jb + 2]);
+        int row = r0;  // merge walk: patch nodes and column rows are both sorted
+        for (int ia = 0; ia <= jb; ++ia) {
+          const int a = pnode_nodes_[n0 + ia];
+          while (row < r1 && pattern_.node_rows[row] < a) ++row;
+          const Eigen::Matrix3d blk = Eigen::Vector3d(gp[3 * ia], gp[3 * ia + 1], gp[3 * ia + 2]) * gb.transpose();
+          scatter_block(pattern_, values, a, b, row - r0, blk);
+        }
+      }
+    }
+  }
+
+  if (anp_)
+    for (int p = 0; p < np; ++p) ev.energy += pnode_volume_[p] * pU_[p];
   if (residual) {
     for (const auto& [dof, force] : model_.nodal_forces) (*residual)[dof] -= lambda * force;
     ev.energy -= lambda * f_ext_.dot(u);

@@ -30,6 +30,7 @@ nlohmann::json StepRecord::to_json() const {
                       {"increment_mm", increment_mm},
                       {"energy", energy},
                       {"min_J", min_J},
+                      {"seconds", seconds},
                       {"shifted_tangents", shifted_tangents}};
   if (!note.empty()) j["note"] = note;
   return j;
@@ -162,6 +163,7 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
     }
     dl = std::min(dl, 1.0 - lambda);
     const double lt = lambda + dl;
+    const reg::Timer step_timer;
     StepRecord rec;
     rec.lambda = lt;
     rec.dlambda = dl;
@@ -296,6 +298,7 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
     rec.energy = energy;
     if (ok && !conv) why = "no convergence in " + std::to_string(params.max_iterations) + " iterations";
     rec.converged = ok && conv;
+    rec.seconds = step_timer.seconds();
     if (rec.converged) {
       u_prev = res.u;
       res.u = ut;
@@ -341,13 +344,16 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
                  {"free_dofs", ndof - static_cast<int>(model.constraints.size())},
                  {"matrix_nonzeros", asmb.pattern().nonzeros()},
                  {"factor_nonzeros", chol.factor_nonzeros()},
-                 {"colours", asmb.colours()},
                  {"load_steps", steps.size()},
                  {"cutbacks", cutbacks},
                  {"factorisations", factorisations},
                  {"analyse_seconds", chol.analyse_seconds()},
                  {"factor_seconds", chol.factor_seconds()},
                  {"solve_seconds", chol.solve_seconds()},
+                 {"residual_evaluations", asmb.counters().residuals},
+                 {"residual_seconds", asmb.counters().residual_seconds},
+                 {"tangent_evaluations", asmb.counters().tangents},
+                 {"tangent_seconds", asmb.counters().tangent_seconds},
                  {"lambda", lambda},
                  {"max_displacement_mm", max_nodal(res.u)},
                  {"steps", steps}};

@@ -17,8 +17,12 @@
 //
 // Matrix: all 3·n dofs, symmetric, upper triangle in compressed columns (CHOLMOD stype 1).
 // Constrained dofs are eliminated by zeroing their rows/columns (apply_constraints).
-// Assembly is OpenMP-parallel over element colours (no two elements of a colour share a
-// node), so sums happen in a fixed order: results do not depend on the thread count.
+// Assembly is OpenMP-parallel and allocation-free after construction: elements write their
+// force and (node-ordered) tangent blocks into preallocated buffers in parallel, then each
+// node (residual) and each matrix column node (tangent, element and nodal-pressure terms)
+// gathers its contributions in a fixed order, in parallel: two barriers per evaluation and
+// results that do not depend on the thread count. evaluate() reuses those buffers, so one
+// Assembler must not be evaluated from two threads at once.
 #include <Eigen/Core>
 #include <string>
 #include <vector>
@@ -49,7 +53,6 @@ class Assembler {
   const SparsePattern& pattern() const { return pattern_; }
   const FeModel& model() const { return model_; }
   const Eigen::VectorXd& external_force() const { return f_ext_; }  // at λ = 1, Pa·mm²
-  int colours() const { return static_cast<int>(colour_ptr_.size()) - 1; }
 
   // Π(u), R = f_int(u) − λ f_ext (size 3n, mm and Pa·mm²) and, if `tangent` is given,
   // K = ∂R/∂u in pattern order. Outputs are unspecified when !ok.
@@ -61,17 +64,31 @@ class Assembler {
   void apply_constraints(std::vector<double>* tangent, Eigen::VectorXd* residual) const;
   const std::vector<char>& constrained() const { return constrained_; }
 
+  // Profiling: evaluations without / with the tangent and their wall seconds.
+  struct Counters {
+    int residuals = 0, tangents = 0;
+    double residual_seconds = 0, tangent_seconds = 0;
+  };
+  const Counters& counters() const { return counters_; }
+
  private:
   const FeModel& model_;
   int npe_ = 4, nq_ = 1;
   std::vector<double> grad_, weight_, shape_;  // [e][q][a][3], [e][q], [e][q][a]
   std::vector<double> body_;                   // per element body force, Pa/mm, [e][3]
-  std::vector<int> colour_ptr_, colour_elements_;
   std::vector<int> pair_block_;  // [e][pair] block index for local pairs p ≤ q
   std::vector<std::pair<int, int>> local_pairs_;
+  std::vector<int> node_slot_ptr_, node_slot_;  // per node: e·npe + a of its element corners
+  std::vector<int> col_pair_ptr_, col_pair_;    // per node b: e·npairs + k of pairs whose larger node is b
+  std::vector<int> node_pn_ptr_, node_pn_;      // per node b: pressure nodes p whose patch holds b
+  mutable std::vector<double> fe_buf_, ke_buf_, elem_energy_, elem_minJ_, gp_buf_;
+  mutable std::vector<char> elem_ok_;
+  mutable std::vector<double> Je_, pbar_, pU_, pdU_, pd2U_;
+  mutable std::vector<char> p_ok_;
   SparsePattern pattern_;
   Eigen::VectorXd f_ext_;
   std::vector<char> constrained_;
+  mutable Counters counters_;
   // Averaged nodal pressure data.
   bool anp_ = false;
   std::vector<int> element_pnode_;    // [e][4] pressure node of each corner

@@ -63,6 +63,7 @@ struct StepRecord {
   double increment_mm = 0;             // max nodal |Δu| of the last iteration
   double energy = 0;                   // Π at the end of the step (Pa·mm³)
   double min_J = 1;
+  double seconds = 0;  // wall time of the step
   std::string note;  // cutback reason
   nlohmann::json to_json() const;
 };
