@@ -57,6 +57,9 @@ target_link_libraries(reg PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX nlohmann_json:
   PkgConfig::FFTW3 PkgConfig::NLOPT ${OpenCV_LIBS}
   PRIVATE ${NIFTI2_LIBRARY} ${ZNZ_LIBRARY} ZLIB::ZLIB ${HDF5_C_LIBRARIES} m)
 target_compile_definitions(reg PUBLIC REGFEM_VERSION="${PROJECT_VERSION}")
+# CHOLMOD (supernodal Cholesky) for libreg's large sparse solves (surface NICP, Laplacian).
+target_include_directories(reg SYSTEM PRIVATE ${CHOLMOD_INCLUDE_DIR})
+target_link_libraries(reg PRIVATE ${CHOLMOD_LIBRARY} ${SUITESPARSECONFIG_LIBRARY})
 
 file(GLOB_RECURSE FEM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/libfem/src/*.cpp)
 add_library(fem ${FEM_SOURCES})

@@ -4,6 +4,7 @@
 // call of its wrapper — the "factor" column is what a re-factoring peer would pay per solve.
 // The machine is shared: medians of repeats, and still noisy.
 #include <omp.h>
+#include <sys/resource.h>
 
 #include <algorithm>
 #include <cmath>
@@ -22,6 +23,13 @@ Eigen::Vector3d warp(const Eigen::Vector3d& p) {
   return p + Eigen::Vector3d(4 * std::sin(p[1] / 30.0), 3 * std::cos(p[0] / 25.0) - 3, -0.12 * p[2] + 2 * std::sin(p[0] / 40.0));
 }
 
+// Process CPU time (user + system, all threads), s.
+double cpu_seconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v[v.size() / 2];
@@ -30,9 +38,11 @@ double median(std::vector<double> v) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);   // figures appear as they are measured
   const int subdiv = argc > 1 ? std::atoi(argv[1]) : 6;
   const int repeats = argc > 2 ? std::atoi(argv[2]) : 5;
   const int nicp_subdiv = argc > 3 ? std::atoi(argv[3]) : subdiv;   // NICP size (default: the same)
+  const int nodes = argc > 4 ? std::atoi(argv[4]) : reg::NicpParams{}.target_nodes;   // NICP embedded nodes
   std::printf("bench-surface: %d threads (machine shared with other jobs: figures are noisy; medians of %d)\n",
               omp_get_max_threads(), repeats);
   const auto h = reg::make_hemisphere(subdiv, 50.0);
@@ -84,19 +94,34 @@ int main(int argc, char** argv) {
     if (solver == reg::NicpSolver::ConjugateGradient && hn.vertices.size() > 2000) continue;   // far slower
     reg::NicpParams P;
     P.solver = solver;
-    std::vector<double> tn;
+    P.target_nodes = nodes;
+    std::vector<double> tn, cn;
     reg::NicpResult nr;
     for (int r = 0; r < nicp_repeats; ++r) {
       reg::Timer t;
+      const double c0 = cpu_seconds();
       nr = reg::nonrigid_icp(hn, target, lms, P, reg::null_progress());
       tn.push_back(t.seconds());
+      cn.push_back(cpu_seconds() - c0);
     }
     double corr = 0;
     for (std::size_t v = 0; v < hn.vertices.size(); ++v) corr += (nr.deformed.vertices[v] - warp(hn.vertices[v])).norm();
     corr /= static_cast<double>(hn.vertices.size());
-    std::printf("\n[2] NICP (Amberg 2007), %zu vertices, %s, %zu stiffnesses: %.2f s, %d iterations   [goal <= 5 s]\n",
+    std::printf("\n[2] NICP (Amberg 2007), %zu vertices, %s, %zu stiffnesses: wall %.2f s, CPU %.2f s, %d iterations   [goal <= 5 s]\n",
                 hn.vertices.size(), nr.report.details["solver"].get<std::string>().c_str(), P.stiffness.size(), median(tn),
-                nr.report.iterations);
+                median(cn), nr.report.iterations);
+    std::printf("    mode %s, %ld nodes\n", nr.report.details["mode"].get<std::string>().c_str(), nr.report.details["nodes"].get<long>());
+    if (nr.report.details.contains("factorisations"))
+      std::printf("    %s: %ld factorisations %.2f s (L non-zeros %ld), %ld Woodbury updates (rank <= %ld)\n",
+                  nr.report.details["solver"].get<std::string>().c_str(), nr.report.details["factorisations"].get<long>(),
+                  nr.report.details["factor_seconds"].get<double>(), nr.report.details["factor_nonzeros"].get<long>(),
+                  nr.report.details["low_rank_updates"].get<long>(), nr.report.details["max_update_rank"].get<long>());
+    if (nr.report.details.contains("cpu_seconds")) {
+      const auto& c = nr.report.details["cpu_seconds"];
+      std::printf("    CPU s: setup %.2f, closest points %.2f, assemble+solve %.2f (of which assemble+factor %.2f)\n",
+                  c["setup"].get<double>(), c["correspondence"].get<double>(), c["assemble_solve"].get<double>(),
+                  c["assemble_factor"].get<double>());
+    }
     std::printf("    mean surface distance %.3f mm, correspondence error %.3f mm, valid %.1f %%; closest points %.2f s, "
                 "assemble+solve %.2f s\n",
                 nr.mean_distance_mm, corr, 100 * nr.valid_fraction, nr.report.details["correspondence_seconds"].get<double>(),

@@ -4,6 +4,7 @@
 
 #include <Eigen/Geometry>
 #include <cmath>
+#include <cstdio>
 
 #include "reg/core/error.hpp"
 #include "reg/core/progress.hpp"
@@ -199,6 +200,50 @@ TEST(NonrigidIcp, RecoversASmoothWarpOfADome) {
   EXPECT_LT(corr, 2.0) << "mean correspondence error";
   EXPECT_GT(r.valid_fraction, 0.8);
   EXPECT_GT(r.report.iterations, 3);
+}
+
+TEST(NonrigidIcp, EmbeddedNodesMatchPerVertexAndReproduceAnAffine) {
+  // hemisphere(3): 817 vertices; force the embedded-node mode with ~150 nodes.
+  const auto src = reg::make_hemisphere(3, 50.0);
+  auto dst = src;
+  for (auto& v : dst.vertices) v = warp(v);
+  std::vector<reg::NicpLandmark> lms{{0, warp(src.vertices[0])}};
+  const int ring = 8;
+  for (int k = 0; k < 6 * ring; k += 6) {
+    const int v = 1 + 3 * ring * (ring - 1) + k;
+    lms.push_back({v, warp(src.vertices[static_cast<std::size_t>(v)])});
+  }
+  reg::NicpParams full, emb;
+  emb.max_full_vertices = 300;
+  emb.target_nodes = 150;
+  const auto rf = reg::nonrigid_icp(src, dst, lms, full, reg::null_progress());
+  const auto re = reg::nonrigid_icp(src, dst, lms, emb, reg::null_progress());
+  EXPECT_EQ(rf.report.details["mode"], "per-vertex");
+  EXPECT_EQ(re.report.details["mode"], "embedded-nodes");
+  EXPECT_LT(re.report.details["nodes"].get<long>(), 250);
+  double cf = 0, ce = 0;
+  for (std::size_t i = 0; i < src.vertices.size(); ++i) {
+    cf += (rf.deformed.vertices[i] - warp(src.vertices[i])).norm() / static_cast<double>(src.vertices.size());
+    ce += (re.deformed.vertices[i] - warp(src.vertices[i])).norm() / static_cast<double>(src.vertices.size());
+  }
+  EXPECT_LT(re.mean_distance_mm, 0.5);
+  EXPECT_LT(ce, 2.0);
+  EXPECT_LT(ce, cf + 0.5) << "per-vertex " << cf << " mm, embedded " << ce << " mm";
+  std::printf("NICP per-vertex %.3f s: correspondence error %.3f mm; embedded (%ld nodes) %.3f s: %.3f mm\n",
+              rf.report.seconds, cf, re.report.details["nodes"].get<long>(), re.report.seconds, ce);
+  // An affine target (every vertex its exact correspondence as a landmark): the node blend
+  // is a partition of unity, so one affine for all nodes is representable and found.
+  Eigen::Matrix3d Am;
+  Am << 1.05, 0.02, 0.0, -0.03, 0.97, 0.01, 0.0, 0.02, 1.1;
+  const Eigen::Vector3d tv(2, -1, 3);
+  auto dst2 = src;
+  for (auto& v : dst2.vertices) v = Am * v + tv;
+  std::vector<reg::NicpLandmark> all;
+  for (std::size_t i = 0; i < src.vertices.size(); i += 7) all.push_back({static_cast<int>(i), dst2.vertices[i]});
+  const auto ra = reg::nonrigid_icp(src, dst2, all, emb, reg::null_progress());
+  double worst = 0;
+  for (std::size_t i = 0; i < src.vertices.size(); ++i) worst = std::max(worst, (ra.deformed.vertices[i] - dst2.vertices[i]).norm());
+  EXPECT_LT(worst, 0.05) << "affine target, max vertex error";
 }
 
 TEST(NonrigidIcpExtremes, TargetWithHolesAndBadInput) {

@@ -224,27 +224,48 @@ int SurfaceLocator::nearest_vertex(const Eigen::Vector3d& p) const {
 
 SurfaceLocator::Hit SurfaceLocator::closest(const Eigen::Vector3d& p) const {
   const int k = impl_->k;
-  std::vector<std::size_t> idx(static_cast<std::size_t>(k));
-  std::vector<double> d2(static_cast<std::size_t>(k));
+  constexpr int kStack = 32;
+  std::size_t idx_stack[kStack];
+  double d2_stack[kStack];
+  std::vector<std::size_t> idx_heap;
+  std::vector<double> d2_heap;
+  std::size_t* idx = idx_stack;
+  double* d2 = d2_stack;
+  if (k > kStack) {
+    idx_heap.resize(static_cast<std::size_t>(k));
+    d2_heap.resize(static_cast<std::size_t>(k));
+    idx = idx_heap.data();
+    d2 = d2_heap.data();
+  }
   nanoflann::KNNResultSet<double> rs(static_cast<std::size_t>(k));
-  rs.init(idx.data(), d2.data());
+  rs.init(idx, d2);
   impl_->tree->findNeighbors(rs, p.data(), nanoflann::SearchParams());
   Hit best;
   best.distance = std::numeric_limits<double>::infinity();
+  double best_d2 = std::numeric_limits<double>::infinity();
   Eigen::Vector3d best_bary(1, 0, 0);
+  // Faces around neighbouring vertices overlap: test each once (small linear set).
+  constexpr int kSeen = 96;
+  int seen[kSeen];
+  int nseen = 0;
   for (std::size_t r = 0; r < rs.size(); ++r)
     for (int f : impl_->vertex_faces[idx[r]]) {
+      bool dup = false;
+      for (int s2 = 0; s2 < nseen && !dup; ++s2) dup = seen[s2] == f;
+      if (dup) continue;
+      if (nseen < kSeen) seen[nseen++] = f;
       const auto& t = mesh_.faces[static_cast<std::size_t>(f)];
       Eigen::Vector3d bary;
       const Eigen::Vector3d q = closest_point_on_triangle(p, mesh_.vertices[t[0]], mesh_.vertices[t[1]], mesh_.vertices[t[2]], &bary);
-      const double d = (q - p).norm();
-      if (d < best.distance) {
-        best.distance = d;
+      const double d = (q - p).squaredNorm();
+      if (d < best_d2) {
+        best_d2 = d;
         best.point = q;
         best.face = f;
         best_bary = bary;
       }
     }
+  if (best.face >= 0) best.distance = std::sqrt(best_d2);
   if (best.face < 0) {   // isolated vertices only
     const Eigen::Vector3d& v = mesh_.vertices[idx[0]];
     best.point = v;

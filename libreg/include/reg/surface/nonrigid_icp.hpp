@@ -9,12 +9,21 @@
 //   2. X = argmin ‖α (M ⊗ G) X‖² + ‖W (D X − U)‖² + β² ‖D_L X − U_L‖²
 //      (M: edge–vertex incidence, G = diag(1,1,1,γ), D: rows [v_iᵀ 1], landmarks L)
 // until the RMS vertex motion falls below tolerance_mm, then lower α.
-// The normal matrix has a fixed sparsity pattern: Eigen SimplicialLDLT analyses it once
-// and factorises it each iteration (Direct, the default). ConjugateGradient (Jacobi-
-// preconditioned, warm-started from the previous X) is offered for experiments only: the
-// stiffness term makes the system ill-conditioned and CG is ~20x slower than Direct on a
-// 800-vertex dome (bench-surface). Auto = Direct. Coordinates are normalised internally (centroid,
+// The normal matrix has a fixed sparsity pattern, assembled once and rewritten in place.
+// Direct (the default): CHOLMOD's supernodal Cholesky (sparse_cholesky.hpp) analyses the
+// pattern once and refactors only when α changes; within a stiffness level the weights
+// change only where a correspondence is newly accepted or rejected, a rank-k change solved
+// exactly by the Sherman–Morrison–Woodbury identity on the level's factor (k ≤
+// max_update_rank, else a refactorisation). ConjugateGradient (Jacobi-preconditioned,
+// warm-started from the previous X) is offered for experiments only: the stiffness term
+// makes the system ill-conditioned and CG is far slower than Direct (bench-surface).
+// Auto = Direct. Coordinates are normalised internally (centroid,
 // RMS radius) so the schedule does not depend on units; inputs and outputs are mm.
+// Large surfaces (more than max_full_vertices vertices): the affines live on ~target_nodes
+// deformation nodes sampled on the source and are blended at each vertex (Sumner, Schmid &
+// Pauly 2007 embedded deformation, 4 nearest nodes); the data, landmark and rejection terms
+// stay per vertex, the stiffness approximates the fine mesh's (see nonrigid_icp.cpp). This
+// keeps the system at 4·target_nodes unknowns: 50k vertices in seconds (bench-surface).
 // A rigid pre-alignment is expected (surface_landmark_alignment in rigid_align.hpp).
 #include <Eigen/Core>
 #include <vector>
@@ -38,6 +47,9 @@ struct NicpParams {
   bool reject_target_boundary = true;  // reject closest points on target boundary edges
   int neighbours = 8;                  // kd-tree vertices examined per closest-point query
   NicpSolver solver = NicpSolver::Auto;
+  int max_update_rank = 32;            // Direct: weight changes solved by Woodbury before refactoring
+  long max_full_vertices = 8000;       // above this many source vertices: embedded nodes (0: never)
+  int target_nodes = 2000;             // embedded mode: about this many deformation nodes
   double cg_tolerance = 1e-9;          // CG: relative residual
   int cg_max_iterations = 2000;        // CG: cap per solve
 };
