@@ -64,9 +64,7 @@ int main(int argc, char** argv) {
     reg::AffineTransform result = init;
     if (!landmarks_only) {
       p.rigid = rigid;
-      p.metric = metric == "nmi" ? reg::SimilarityMetric::NMI
-                 : metric == "ssd" ? reg::SimilarityMetric::SSD
-                                   : reg::SimilarityMetric::NCC;
+      p.metric = reg::parse_similarity_metric(metric);
       reg::AffineRegistration reg(p);
       reg.initial(init);
       reg::Mask mask;

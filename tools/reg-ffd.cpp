@@ -37,7 +37,8 @@ int main(int argc, char** argv) {
   tool.app.add_option("--spacing", p.spacing_mm, "Final control-point spacing (mm)")->capture_default_str()->check(CLI::PositiveNumber);
   tool.app.add_option("--levels", p.levels, "Pyramid/lattice levels")->capture_default_str()->check(CLI::Range(1, 8));
   tool.app.add_option("--bins", p.bins, "NMI histogram bins")->capture_default_str()->check(CLI::Range(8, 1024));
-  tool.app.add_option("--bending", p.bending, "Bending-energy weight")->capture_default_str()->check(CLI::NonNegativeNumber);
+  tool.app.add_option("--bending", p.bending, "Bending-energy weight in mm² (default: by metric, nmi 300, ncc 10, ssd 3)")
+      ->check(CLI::NonNegativeNumber);
   tool.app.add_option("--linear-elastic", p.linear_elastic, "Linear-elastic weight")->capture_default_str()->check(CLI::NonNegativeNumber);
   tool.app.add_option("--log-jacobian", p.log_jacobian, "Log-Jacobian weight")->capture_default_str()->check(CLI::NonNegativeNumber);
   tool.app.add_option("--max-iterations", p.max_iterations, "CG iterations at the finest level (x2 per coarser level)")
@@ -53,9 +54,7 @@ int main(int argc, char** argv) {
     if (!transform_out.empty()) reg::require_writable(transform_out);
     const reg::ImageF fixed = reg::read_image(fixed_path);
     const reg::ImageF moving = reg::read_image(moving_path);
-    p.metric = metric == "nmi" ? reg::SimilarityMetric::NMI
-               : metric == "ssd" ? reg::SimilarityMetric::SSD
-                                 : reg::SimilarityMetric::NCC;
+    p.metric = reg::parse_similarity_metric(metric);
     p.correct_folding = !no_folding;
     reg::FfdRegistration ffd(p);
     if (!init_path.empty()) ffd.initial(reg::read_transform(init_path));

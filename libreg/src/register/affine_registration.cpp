@@ -11,14 +11,6 @@ namespace reg {
 
 namespace {
 
-double voxel_hash(std::uint64_t i) {
-  std::uint64_t z = i + 0x9e3779b97f4a7c15ull;
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-  z ^= z >> 31;
-  return static_cast<double>(z >> 11) * (1.0 / 9007199254740992.0);
-}
-
 using Params12 = Eigen::Matrix<double, 12, 1>;
 
 Eigen::Matrix4d param_matrix(const Params12& q, const Eigen::Vector3d& centre) {
@@ -42,30 +34,21 @@ AffineRegistration& AffineRegistration::fixed_mask(const Mask& m) {
 AffineResult AffineRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, Progress& progress) const {
   Timer timer;
   const AffineParams& p = params_;
-  require(p.levels >= 1 && p.levels <= 8, "affine: levels must be in 1..8");
-  require(p.bins >= 8 && p.bins <= 1024, "affine: bins must be in 8..1024");
-  require(p.sampling > 0 && p.sampling <= 1, "affine: sampling must be in (0,1]");
-  fixed_in.geometry.validate("fixed image");
-  moving_in.geometry.validate("moving image");
-  std::optional<Mask> mask_full;
-  if (mask_) {
-    mask_full = detail::mask_on(&*mask_, fixed_in.geometry);
-    if (count_nonzero(*mask_full) == 0) fail("fixed mask: the mask is empty on the fixed image grid (no voxel to register)");
-  }
-  const Mask* mp = mask_full ? &*mask_full : nullptr;
-  const bool nmi = p.metric == SimilarityMetric::NMI;
-  const auto rf = detail::percentile_range(fixed_in, mp, p.clip_low_percentile, p.clip_high_percentile, "fixed image");
-  const auto rm = detail::percentile_range(moving_in, nullptr, p.clip_low_percentile, p.clip_high_percentile, "moving image");
-  const double scale = nmi ? p.bins - 1 : 1;
-  const ImageF fixed = detail::rescale(fixed_in, rf, scale, 0);
-  const ImageF moving = detail::rescale(moving_in, nmi ? rm : rf, scale, 0);
-  const auto fpyr = detail::pyramid(fixed, p.levels, p.min_level_size);
-  const auto mpyr = detail::pyramid(moving, p.levels, p.min_level_size);
-  const int levels = static_cast<int>(fpyr.size());
-  const detail::Metric metric(nmi ? detail::MetricKind::NMI
-                                  : p.metric == SimilarityMetric::SSD ? detail::MetricKind::SSD
-                                                                      : detail::MetricKind::NCC,
-                              p.bins);
+  require(p.max_iterations >= 0, "affine: max_iterations must be >= 0");
+  detail::PairSetup setup;
+  setup.metric = p.metric;
+  setup.bins = p.bins;
+  setup.clip_low_percentile = p.clip_low_percentile;
+  setup.clip_high_percentile = p.clip_high_percentile;
+  setup.levels = p.levels;
+  setup.min_level_size = p.min_level_size;
+  setup.sampling = p.sampling;
+  const detail::PreparedPair pair = detail::prepare_pair(fixed_in, moving_in, mask_ ? &*mask_ : nullptr, setup, "affine");
+  const Mask* mp = pair.mask_ptr();
+  const auto& fpyr = pair.fixed;
+  const auto& mpyr = pair.moving;
+  const int levels = pair.levels;
+  const detail::Metric& metric = pair.metric;
 
   // Centre and radius of the region that drives the registration (fixed mask or image).
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
@@ -103,21 +86,8 @@ AffineResult AffineRegistration::run(const ImageF& fixed_in, const ImageF& movin
     const ImageF& F = fpyr[l];
     const ImageF& M = mpyr[l];
     const Mask lmask = detail::mask_on(mp, F.geometry);
-    detail::SampleSet S;
-    S.fixed_geometry = F.geometry;
-    S.moving = M;
-    S.moving_origin = M.geometry.origin;
-    S.world_to_index = M.geometry.spacing.cwiseInverse().asDiagonal() * M.geometry.direction.transpose();
     std::vector<Eigen::Vector3d> xs;
-    for (std::size_t v = 0; v < F.voxels.size(); ++v) {
-      if (!lmask.voxels[v] || !std::isfinite(F.voxels[v])) continue;
-      if (p.sampling < 1 && voxel_hash(v) >= p.sampling) continue;
-      S.voxel.push_back(static_cast<int>(v));
-      S.fixed.push_back(F.voxels[v]);
-      const int i = static_cast<int>(v % F.nx()), j = static_cast<int>((v / F.nx()) % F.ny()),
-                k = static_cast<int>(v / (static_cast<std::size_t>(F.nx()) * F.ny()));
-      xs.push_back(F.geometry.voxel_world(i, j, k));
-    }
+    const detail::SampleSet S = detail::make_samples(F, M, lmask, p.sampling, &xs);
     if (S.voxel.size() < 16) fail("affine: fewer than 16 fixed samples at pyramid level " + std::to_string(l + 1));
     const std::ptrdiff_t ns = static_cast<std::ptrdiff_t>(xs.size());
     std::vector<Eigen::Vector3f> pos(xs.size()), sg;
@@ -215,7 +185,7 @@ AffineResult AffineRegistration::run(const ImageF& fixed_in, const ImageF& movin
   result.transform = AffineTransform(B * param_matrix(q, centre));
   rep.seconds = timer.seconds();
   rep.details = {{"model", p.rigid ? "rigid" : "affine"},
-                 {"metric", nmi ? "nmi" : p.metric == SimilarityMetric::SSD ? "ssd" : "ncc"},
+                 {"metric", metric_name(p.metric)},
                  {"levels", level_details},
                  {"centre_mm", {centre[0], centre[1], centre[2]}},
                  {"rotation_rad", {q[0], q[1], q[2]}},

@@ -2,7 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 #include "reg/core/error.hpp"
 #include "reg/image/interpolate.hpp"
@@ -311,23 +315,48 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
                               std::vector<Eigen::Vector3f>* gradient) const {
   const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(s.voxel.size());
   const std::ptrdiff_t chunk = (n + kChunks - 1) / kChunks;
-  std::vector<float> mval(static_cast<std::size_t>(n));
-  std::vector<Eigen::Vector3f> mgrad(gradient ? static_cast<std::size_t>(n) : 0);
-  std::vector<unsigned char> ok(static_cast<std::size_t>(n));
-  if (gradient) gradient->assign(static_cast<std::size_t>(n), Eigen::Vector3f::Zero());
+  // Scratch kept between calls (no reallocation and page faults per evaluation).
+  std::vector<float>& mval = mval_;
+  std::vector<Eigen::Vector3f>& mgrad = mgrad_;
+  std::vector<unsigned char>& ok = ok_;
+  mval.resize(static_cast<std::size_t>(n));
+  ok.resize(static_cast<std::size_t>(n));
+  if (gradient) {
+    mgrad.resize(static_cast<std::size_t>(n));
+    gradient->resize(static_cast<std::size_t>(n));
+  }
+  // Every entry of *gradient is written below (zero for excluded samples), except on the early
+  // returns, which zero it.
+  auto zero_gradient = [&] {
+    if (gradient) std::fill(gradient->begin(), gradient->end(), Eigen::Vector3f::Zero());
+  };
   MetricResult r;
   const double inf = std::numeric_limits<double>::infinity();
 
   if (kind_ == MetricKind::NMI) {
     const int H = bins_ + 3;
-    std::vector<double> hist(static_cast<std::size_t>(kChunks) * H * H, 0.0);
-    std::vector<double> counts(kChunks, 0.0);
-#pragma omp parallel for schedule(static)
-    for (int c = 0; c < kChunks; ++c) {
-      double* h = hist.data() + static_cast<std::size_t>(c) * H * H;
-      const std::ptrdiff_t b = c * chunk, e = std::min(n, b + chunk);
-      double cnt = 0;
-      for (std::ptrdiff_t q = b; q < e; ++q) {
+    // Joint histogram in integers: each Parzen weight is quantised to S bits and the products
+    // are summed exactly in int64, so per-thread histograms merge to the same counts for any
+    // thread count (integer addition is associative) without a per-chunk histogram to merge.
+    const int S = std::clamp(static_cast<int>(std::floor((61.0 - std::log2(std::max<double>(1.0, static_cast<double>(n)))) / 2)), 8, 20);
+    const double qscale = std::ldexp(1.0, S);
+#ifdef _OPENMP
+    const int threads = omp_get_max_threads();
+#else
+    const int threads = 1;
+#endif
+    std::vector<std::int64_t>& hist = hist_;
+    hist.assign(static_cast<std::size_t>(threads) * H * H, 0);
+#pragma omp parallel num_threads(threads)
+    {
+#ifdef _OPENMP
+      const int tid = omp_get_thread_num();
+#else
+      const int tid = 0;
+#endif
+      std::int64_t* h = hist.data() + static_cast<std::size_t>(tid) * H * H;
+#pragma omp for schedule(static)
+      for (std::ptrdiff_t q = 0; q < n; ++q) {
         float m;
         if (!trilinear(s.moving, pos[q], m, gradient ? &mgrad[q] : nullptr)) {
           ok[q] = 0;
@@ -335,35 +364,44 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
         }
         ok[q] = 1;
         mval[q] = m;
-        cnt += 1;
         int fa, mb;
         double wf[4], wm[4];
         parzen_w(s.fixed[q], fa, wf);
         parzen_w(m, mb, wm);
+        std::int64_t qf[4], qm[4];
         for (int a = 0; a < 4; ++a) {
-          double* row = h + static_cast<std::size_t>(fa + a) * H + mb;
-          for (int bb = 0; bb < 4; ++bb) row[bb] += wf[a] * wm[bb];
+          qf[a] = static_cast<std::int64_t>(wf[a] * qscale + 0.5);  // weights >= 0
+          qm[a] = static_cast<std::int64_t>(wm[a] * qscale + 0.5);
+        }
+        for (int a = 0; a < 4; ++a) {
+          std::int64_t* row = h + static_cast<std::size_t>(fa + a) * H + mb;
+          for (int bb = 0; bb < 4; ++bb) row[bb] += qf[a] * qm[bb];
         }
       }
-      counts[c] = cnt;
     }
-    std::vector<double> joint(static_cast<std::size_t>(H) * H, 0.0);
-    double N = 0;
-    for (int c = 0; c < kChunks; ++c) {
-      const double* h = hist.data() + static_cast<std::size_t>(c) * H * H;
-      for (int q = 0; q < H * H; ++q) joint[q] += h[q];
-      N += counts[c];
+    std::vector<std::int64_t> joint_i(hist.begin(), hist.begin() + static_cast<std::ptrdiff_t>(H) * H);
+    for (int t = 1; t < threads; ++t) {
+      const std::int64_t* h = hist.data() + static_cast<std::size_t>(t) * H * H;
+      for (int q = 0; q < H * H; ++q) joint_i[q] += h[q];
     }
-    r.valid = static_cast<std::size_t>(N);
-    if (N < 16) {
+    std::int64_t total = 0;
+    for (std::int64_t v : joint_i) total += v;
+    std::size_t valid = 0;
+    for (unsigned char o : ok) valid += o;
+    r.valid = valid;
+    const double N = static_cast<double>(total) / (qscale * qscale);  // ≈ valid samples
+    if (valid < 16 || total <= 0) {
+      zero_gradient();
       r.value = inf;
       return r;
     }
+    std::vector<double> joint(static_cast<std::size_t>(H) * H, 0.0);
+    const double inv_total = 1.0 / static_cast<double>(total);
+    for (int q = 0; q < H * H; ++q) joint[q] = static_cast<double>(joint_i[q]) * inv_total;
     std::vector<double> pf(H, 0.0), pm(H, 0.0);
     for (int a = 0; a < H; ++a)
       for (int b = 0; b < H; ++b) {
-        const double p = joint[static_cast<std::size_t>(a) * H + b] / N;
-        joint[static_cast<std::size_t>(a) * H + b] = p;
+        const double p = joint[static_cast<std::size_t>(a) * H + b];
         pf[a] += p;
         pm[b] += p;
       }
@@ -377,6 +415,7 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
     const double nmi = hfm > 0 ? (hf + hm) / hfm : 2.0;
     r.similarity = nmi;
     r.value = -nmi;
+    if (gradient && !(hfm > 0)) zero_gradient();
     if (gradient && hfm > 0) {
       std::vector<double> Q(static_cast<std::size_t>(H) * H, 0.0);
       for (int a = 0; a < H; ++a)
@@ -387,7 +426,10 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
       const double scale = -1.0 / (N * hfm);  // dE/dm = −dNMI/dm
 #pragma omp parallel for schedule(static)
       for (std::ptrdiff_t q = 0; q < n; ++q) {
-        if (!ok[q]) continue;
+        if (!ok[q]) {
+          (*gradient)[q].setZero();
+          continue;
+        }
         int fa, mb;
         double wf[4], wm[4], dwm[4];
         parzen_w(s.fixed[q], fa, wf);
@@ -445,6 +487,7 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
   }
   r.valid = static_cast<std::size_t>(t.n);
   if (t.n < 16) {
+    zero_gradient();
     r.value = inf;
     return r;
   }
@@ -454,7 +497,8 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
     if (gradient) {
 #pragma omp parallel for schedule(static)
       for (std::ptrdiff_t q = 0; q < n; ++q)
-        if (ok[q]) (*gradient)[q] = static_cast<float>(2.0 * (mval[q] - s.fixed[q]) / t.n) * mgrad[q];
+        (*gradient)[q] = ok[q] ? Eigen::Vector3f(static_cast<float>(2.0 * (mval[q] - s.fixed[q]) / t.n) * mgrad[q])
+                               : Eigen::Vector3f::Zero();
     }
     return r;
   }
@@ -462,6 +506,7 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
   const double vf = std::max(t.ff / t.n - fbar * fbar, 0.0), vm = std::max(t.mm / t.n - mbar * mbar, 0.0);
   const double cov = t.fm / t.n - fbar * mbar;
   if (vf <= 1e-20 || vm <= 1e-20) {
+    zero_gradient();
     r.similarity = 0;
     r.value = 0;
     return r;
@@ -475,9 +520,84 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
       if (ok[q]) {
         const double d = (s.fixed[q] - fbar) / (t.n * sf * sm) - rho * (mval[q] - mbar) / (t.n * vm);
         (*gradient)[q] = static_cast<float>(-d) * mgrad[q];
+      } else {
+        (*gradient)[q].setZero();
       }
   }
   return r;
+}
+
+// ---- shared set-up ------------------------------------------------------------------------
+
+double voxel_hash(std::uint64_t i) {
+  std::uint64_t z = i + 0x9e3779b97f4a7c15ull;
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+  z ^= z >> 31;
+  return static_cast<double>(z >> 11) * (1.0 / 9007199254740992.0);
+}
+
+PreparedPair prepare_pair(const ImageF& fixed_in, const ImageF& moving_in, const Mask* mask, const PairSetup& s,
+                          const std::string& who) {
+  require(s.levels >= 1 && s.levels <= 8, who + ": levels must be in 1..8");
+  require(s.bins >= 8 && s.bins <= 1024, who + ": bins must be in 8..1024");
+  require(s.sampling > 0 && s.sampling <= 1, who + ": sampling must be in (0,1]");
+  require(s.clip_low_percentile >= 0 && s.clip_high_percentile <= 100 && s.clip_low_percentile < s.clip_high_percentile,
+          who + ": clip percentiles must satisfy 0 <= low < high <= 100");
+  require(s.min_level_size >= 2, who + ": min_level_size must be >= 2");
+  fixed_in.geometry.validate("fixed image");
+  moving_in.geometry.validate("moving image");
+  PreparedPair out;
+  if (mask) {
+    out.mask = mask_on(mask, fixed_in.geometry);
+    if (count_nonzero(*out.mask) == 0) fail("fixed mask: the mask is empty on the fixed image grid (no voxel to register)");
+  }
+  const Mask* mp = out.mask_ptr();
+  const auto rf = percentile_range(fixed_in, mp, s.clip_low_percentile, s.clip_high_percentile, "fixed image");
+  const auto rm = percentile_range(moving_in, nullptr, s.clip_low_percentile, s.clip_high_percentile, "moving image");
+  ImageF fixed, moving;
+  if (s.metric == SimilarityMetric::NMI) {
+    fixed = rescale(fixed_in, rf, s.bins - 1, 0);
+    moving = rescale(moving_in, rm, s.bins - 1, 0);
+  } else {
+    fixed = rescale(fixed_in, rf, 1, 0);
+    // Clip at the moving image's own percentiles, then express in the fixed image's units.
+    moving = ImageF(moving_in.geometry);
+    const double k = 1.0 / (rf.hi - rf.lo);
+    for (std::size_t i = 0; i < moving.voxels.size(); ++i) {
+      const double v = moving_in.voxels[i];
+      moving.voxels[i] = std::isfinite(v) ? static_cast<float>((std::clamp(v, rm.lo, rm.hi) - rf.lo) * k)
+                                          : std::numeric_limits<float>::quiet_NaN();
+    }
+  }
+  out.fixed = pyramid(fixed, s.levels, s.min_level_size);
+  out.moving = pyramid(moving, s.levels, s.min_level_size);
+  out.levels = static_cast<int>(out.fixed.size());
+  out.metric = Metric(s.metric, s.bins);
+  return out;
+}
+
+SampleSet make_samples(const ImageF& F, const ImageF& M, const Mask& level_mask, double fraction,
+                       std::vector<Eigen::Vector3d>* world) {
+  SampleSet S;
+  S.fixed_geometry = F.geometry;
+  S.moving = M;
+  S.moving_origin = M.geometry.origin;
+  S.world_to_index = M.geometry.spacing.cwiseInverse().asDiagonal() * M.geometry.direction.transpose();
+  if (world) world->clear();
+  const int nx = F.nx(), ny = F.ny();
+  for (std::size_t v = 0; v < F.voxels.size(); ++v) {
+    if (!level_mask.voxels[v] || !std::isfinite(F.voxels[v])) continue;
+    if (fraction < 1 && voxel_hash(v) >= fraction) continue;
+    S.voxel.push_back(static_cast<int>(v));
+    S.fixed.push_back(F.voxels[v]);
+    if (world) {
+      const int i = static_cast<int>(v % nx), j = static_cast<int>((v / nx) % ny),
+                k = static_cast<int>(v / (static_cast<std::size_t>(nx) * ny));
+      world->push_back(F.geometry.voxel_world(i, j, k));
+    }
+  }
+  return S;
 }
 
 // ---- optimiser ----------------------------------------------------------------------------
@@ -541,6 +661,7 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
         total += s;
         s *= 1.1;
       } else {
+        if (total > 0 && p.stop_at_bracket) break;  // improved, then failed: bracketed
         s *= 0.5;
       }
     }

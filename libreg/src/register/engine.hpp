@@ -5,11 +5,14 @@
 // Not installed; used by src/register/*.cpp only.
 #include <Eigen/Core>
 #include <array>
+#include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "reg/image/image.hpp"
+#include "reg/register/similarity_metric.hpp"
 
 namespace reg::detail {
 
@@ -17,7 +20,11 @@ namespace reg::detail {
 // chunk order: sums do not depend on the thread count (bit-identical for any --threads).
 constexpr int kChunks = 64;
 
-enum class MetricKind { NMI, SSD, NCC };
+using MetricKind = SimilarityMetric;
+
+// Deterministic pseudo-random value in [0,1) for a voxel index (splitmix64): the subsampling
+// of fixed voxels, identical on every run and thread count.
+double voxel_hash(std::uint64_t i);
 
 // ---- intensity preprocessing ---------------------------------------------------------------
 struct IntensityRange {
@@ -82,7 +89,7 @@ class Metric {
  public:
   Metric(MetricKind kind, int bins) : kind_(kind), bins_(bins) {}
   // positions: moving continuous index per sample. With `gradient`, fills dE/d(index) per
-  // sample (zero for excluded samples).
+  // sample (zero for excluded samples). Not for concurrent use of one Metric (scratch buffers).
   MetricResult evaluate(const SampleSet& s, const std::vector<Eigen::Vector3f>& positions,
                         std::vector<Eigen::Vector3f>* gradient) const;
   MetricKind kind() const { return kind_; }
@@ -91,7 +98,40 @@ class Metric {
  private:
   MetricKind kind_;
   int bins_;
+  // Per-sample scratch reused between evaluations: a Metric serves one registration at a time.
+  mutable std::vector<float> mval_;
+  mutable std::vector<Eigen::Vector3f> mgrad_;
+  mutable std::vector<unsigned char> ok_;
+  mutable std::vector<std::int64_t> hist_;
 };
+
+// ---- the set-up shared by the affine and FFD registrations ---------------------------------
+struct PairSetup {
+  SimilarityMetric metric = SimilarityMetric::NMI;
+  int bins = 64;
+  double clip_low_percentile = 1, clip_high_percentile = 99;
+  int levels = 3;
+  int min_level_size = 16;
+  double sampling = 1;
+};
+struct PreparedPair {
+  std::optional<Mask> mask;            // the fixed mask on the fixed grid, when one was given
+  std::vector<ImageF> fixed, moving;   // pyramids of the metric's intensities, finest last
+  Metric metric{SimilarityMetric::NMI, 64};
+  int levels = 1;                      // may be fewer than asked for small images
+  const Mask* mask_ptr() const { return mask ? &*mask : nullptr; }
+};
+// Validates the set-up (errors prefixed with `who`), resamples the mask onto the fixed grid
+// (refusing an empty one), clips intensities at the percentiles (fixed: inside the mask) —
+// refusing constant images — and rescales them for the metric: NMI to histogram bin units
+// [0, bins−1] each; SSD/NCC both in units of the fixed image's clipped range (the moving image
+// clipped at its own percentiles first). Then builds both pyramids and the metric.
+PreparedPair prepare_pair(const ImageF& fixed, const ImageF& moving, const Mask* mask, const PairSetup& s,
+                          const std::string& who);
+// The fixed samples of one pyramid level: voxels inside level_mask with a finite value, a
+// deterministic hash subsample of `fraction` of them; `world` (optional) gets their positions.
+SampleSet make_samples(const ImageF& fixed_level, const ImageF& moving_level, const Mask& level_mask, double fraction,
+                       std::vector<Eigen::Vector3d>* world = nullptr);
 
 // ---- optimiser ----------------------------------------------------------------------------
 struct CgParams {
@@ -100,6 +140,7 @@ struct CgParams {
   double min_step = 0.01;     // mm: stop when the line search cannot improve with this
   double tolerance = 1e-5;    // stop when the relative energy decrease stays below this
   int block = 3;              // direction normalised by its largest block (node) length
+  bool stop_at_bracket = true;  // end the line search at the first failure after a success
 };
 struct CgResult {
   int iterations = 0;

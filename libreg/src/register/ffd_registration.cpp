@@ -17,15 +17,6 @@ using detail::LatticeTables;
 
 namespace {
 
-// Deterministic pseudo-random value in [0,1) for a voxel index (splitmix64).
-double voxel_hash(std::uint64_t i) {
-  std::uint64_t z = i + 0x9e3779b97f4a7c15ull;
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-  z ^= z >> 31;
-  return static_cast<double>(z >> 11) * (1.0 / 9007199254740992.0);
-}
-
 void to_vector(const std::vector<Eigen::Vector3d>& c, std::vector<double>& x) {
   x.resize(3 * c.size());
   for (std::size_t n = 0; n < c.size(); ++n)
@@ -206,7 +197,8 @@ class LevelEnergy {
     std::vector<Eigen::Vector3d> gc;
     if (grad) {
       // Sample gradient (moving index) → world force per voxel → lattice (adjoint synthesis).
-      force_.assign(u_.size(), Eigen::Vector3d::Zero());
+      // Only sampled voxels carry a force; with every voxel sampled nothing needs zeroing.
+      if (force_.size() != u_.size() || ns != u_.size()) force_.assign(u_.size(), Eigen::Vector3d::Zero());
       const Eigen::Matrix3f Rt = L_.R.transpose();
 #pragma omp parallel for schedule(static)
       for (std::ptrdiff_t s = 0; s < static_cast<std::ptrdiff_t>(ns); ++s)
@@ -387,6 +379,16 @@ int correct_folding(const Level& L, std::vector<Eigen::Vector3d>& c, double floo
 
 }  // namespace
 
+double ffd_bending_weight(const FfdParams& p) {
+  if (p.bending >= 0) return p.bending;
+  switch (p.metric) {
+    case SimilarityMetric::NMI: return 300;
+    case SimilarityMetric::NCC: return 10;
+    case SimilarityMetric::SSD: return 3;
+  }
+  return 300;
+}
+
 FfdRegistration::FfdRegistration(FfdParams params) : params_(std::move(params)) {}
 
 FfdRegistration& FfdRegistration::initial(TransformPtr t) {
@@ -404,50 +406,26 @@ FfdRegistration& FfdRegistration::fixed_mask(const Mask& m) {
 
 FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, Progress& progress) const {
   Timer timer;
-  const FfdParams& p = params_;
+  FfdParams p = params_;
+  p.bending = ffd_bending_weight(params_);
   require(p.spacing_mm > 0 && std::isfinite(p.spacing_mm), "ffd: --spacing must be positive");
-  require(p.levels >= 1 && p.levels <= 8, "ffd: levels must be in 1..8");
-  require(p.bins >= 8 && p.bins <= 1024, "ffd: bins must be in 8..1024");
   require(p.max_iterations >= 0, "ffd: max_iterations must be >= 0");
   require(p.bending >= 0 && p.linear_elastic >= 0 && p.log_jacobian >= 0, "ffd: penalty weights must be >= 0");
-  require(p.sampling > 0 && p.sampling <= 1, "ffd: sampling must be in (0,1]");
-  require(p.clip_low_percentile >= 0 && p.clip_high_percentile <= 100 && p.clip_low_percentile < p.clip_high_percentile,
-          "ffd: clip percentiles must satisfy 0 <= low < high <= 100");
-  fixed_in.geometry.validate("fixed image");
-  moving_in.geometry.validate("moving image");
-
-  // Mask on the fixed grid.
-  std::optional<Mask> mask_full;
-  if (mask_) {
-    mask_full = detail::mask_on(&*mask_, fixed_in.geometry);
-    if (count_nonzero(*mask_full) == 0) fail("fixed mask: the mask is empty on the fixed image grid (no voxel to register)");
-  }
-  const Mask* mp = mask_full ? &*mask_full : nullptr;
-
-  // Intensities: clip outliers at percentiles, rescale to histogram bin units (NMI) or to the
-  // fixed image's range (SSD/NCC).
+  detail::PairSetup setup;
+  setup.metric = p.metric;
+  setup.bins = p.bins;
+  setup.clip_low_percentile = p.clip_low_percentile;
+  setup.clip_high_percentile = p.clip_high_percentile;
+  setup.levels = p.levels;
+  setup.min_level_size = p.min_level_size;
+  setup.sampling = p.sampling;
+  const detail::PreparedPair pair = detail::prepare_pair(fixed_in, moving_in, mask_ ? &*mask_ : nullptr, setup, "ffd");
+  const Mask* mp = pair.mask_ptr();
+  const auto& fpyr = pair.fixed;
+  const auto& mpyr = pair.moving;
+  const int levels = pair.levels;
+  const detail::Metric& metric = pair.metric;
   const bool nmi = p.metric == SimilarityMetric::NMI;
-  const auto rf = detail::percentile_range(fixed_in, mp, p.clip_low_percentile, p.clip_high_percentile, "fixed image");
-  const auto rm = detail::percentile_range(moving_in, nullptr, p.clip_low_percentile, p.clip_high_percentile, "moving image");
-  ImageF fixed = nmi ? detail::rescale(fixed_in, rf, p.bins - 1, 0) : detail::rescale(fixed_in, rf, 1, 0);
-  ImageF moving;
-  if (nmi) {
-    moving = detail::rescale(moving_in, rm, p.bins - 1, 0);
-  } else {
-    // Clip at the moving image's own percentiles, then express in the fixed image's scale.
-    ImageF mc = detail::rescale(moving_in, rm, rm.hi - rm.lo, rm.lo);
-    moving = detail::rescale(mc, {rf.lo, rf.hi + (std::max(rm.hi, rf.hi) - rf.hi)}, 1, 0);
-    const double k = (std::max(rm.hi, rf.hi) - rf.lo) / (rf.hi - rf.lo);
-    for (float& v : moving.voxels) v = static_cast<float>(v * k);
-  }
-
-  const auto fpyr = detail::pyramid(fixed, p.levels, p.min_level_size);
-  const auto mpyr = detail::pyramid(moving, p.levels, p.min_level_size);
-  const int levels = static_cast<int>(fpyr.size());
-  const detail::Metric metric(nmi ? detail::MetricKind::NMI
-                                  : p.metric == SimilarityMetric::SSD ? detail::MetricKind::SSD
-                                                                      : detail::MetricKind::NCC,
-                              p.bins);
 
   const double coarse_spacing = p.spacing_mm * std::pow(2.0, levels - 1);
   BSplineTransform transform(BSplineTransform::lattice_covering(fixed_in.geometry, coarse_spacing), initial_);
@@ -471,23 +449,14 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     L.D = F.geometry.direction;
     L.tables = detail::make_tables(F.geometry, transform.lattice());
     const Mask lmask = detail::mask_on(mp, F.geometry);
-    // Samples.
-    L.samples.fixed_geometry = F.geometry;
-    L.samples.moving = M;
-    L.samples.moving_origin = M.geometry.origin;
-    L.samples.world_to_index = M.geometry.spacing.cwiseInverse().asDiagonal() * M.geometry.direction.transpose();
-    L.R = L.samples.world_to_index.cast<float>();
+    // Samples: every mask voxel, or a deterministic subsample (sampling, max_samples).
     std::size_t candidates = 0;
     for (std::size_t v = 0; v < F.voxels.size(); ++v) candidates += lmask.voxels[v] && std::isfinite(F.voxels[v]);
     double fraction = p.sampling;
     if (p.max_samples > 0 && candidates > 0)
       fraction = std::min(fraction, static_cast<double>(p.max_samples) / static_cast<double>(candidates));
-    for (std::size_t v = 0; v < F.voxels.size(); ++v) {
-      if (!lmask.voxels[v] || !std::isfinite(F.voxels[v])) continue;
-      if (fraction < 1 && voxel_hash(v) >= fraction) continue;
-      L.samples.voxel.push_back(static_cast<int>(v));
-      L.samples.fixed.push_back(F.voxels[v]);
-    }
+    L.samples = detail::make_samples(F, M, lmask, fraction);
+    L.R = L.samples.world_to_index.cast<float>();
     if (L.samples.voxel.size() < 16)
       fail("ffd: fewer than 16 fixed samples at pyramid level " + std::to_string(l + 1) + " (mask too small or sampling too low)");
     const std::size_t ns = L.samples.voxel.size();
@@ -561,7 +530,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     }
     rep.iterations += cr.iterations;
     rep.converged = rep.converged && cr.converged;
-    const char* mname = nmi ? "nmi" : p.metric == SimilarityMetric::SSD ? "ssd" : "ncc";
+    const char* mname = metric_name(p.metric);
     level_details.push_back({{"level", l + 1},
                              {"grid", {F.nx(), F.ny(), F.nz()}},
                              {"voxel_mm", {F.geometry.spacing[0], F.geometry.spacing[1], F.geometry.spacing[2]}},
@@ -598,7 +567,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     folded += !(det.voxels[v] > 0);
   }
   rep.seconds = timer.seconds();
-  rep.details = {{"metric", nmi ? "nmi" : p.metric == SimilarityMetric::SSD ? "ssd" : "ncc"},
+  rep.details = {{"metric", metric_name(p.metric)},
                  {"levels", level_details},
                  {"spacing_mm", p.spacing_mm},
                  {"pyramid_levels", levels},

@@ -14,7 +14,7 @@
 #include "reg/core/progress.hpp"
 #include "reg/core/report.hpp"
 #include "reg/image/image.hpp"
-#include "reg/register/ffd_registration.hpp"
+#include "reg/register/similarity_metric.hpp"
 #include "reg/transform/affine_transform.hpp"
 
 namespace reg {

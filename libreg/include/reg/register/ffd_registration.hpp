@@ -26,17 +26,20 @@
 #include "reg/core/report.hpp"
 #include "reg/image/image.hpp"
 #include "reg/register/bspline_transform.hpp"
+#include "reg/register/similarity_metric.hpp"
 
 namespace reg {
 
-enum class SimilarityMetric { NMI, SSD, NCC };
+// SimilarityMetric (NMI, SSD, NCC): reg/register/similarity_metric.hpp
 
 struct FfdParams {
   SimilarityMetric metric = SimilarityMetric::NMI;
   double spacing_mm = 10;        // final control-point spacing (mm, isotropic)
   int levels = 3;                // pyramid levels; coarsest lattice spacing = spacing·2^(levels−1)
   int bins = 64;                 // NMI histogram bins (plus 3 padding bins for the Parzen window)
-  double bending = 1e-3;         // bending-energy weight
+  // Bending-energy weight in mm² (BE is in mm⁻²); < 0 picks the metric's default, tuned on the
+  // phantom (tests/bench/ffd.sh): NMI 300, NCC 10, SSD 3 (the metrics' scales differ).
+  double bending = -1;
   double linear_elastic = 0;     // linear-elastic weight
   double log_jacobian = 0;       // log-Jacobian weight
   int max_iterations = 150;      // CG iterations at the finest level; ×2 per coarser level
@@ -54,6 +57,9 @@ struct FfdResult {
   BSplineTransform transform;
   Report report;                 // details: per level metric, iterations, time; Jacobian min, folded fraction
 };
+
+// The bending weight run() uses: p.bending, or the metric's default when p.bending < 0.
+double ffd_bending_weight(const FfdParams& p);
 
 class FfdRegistration {
  public:
