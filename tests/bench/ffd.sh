@@ -1,16 +1,19 @@
 #!/usr/bin/env bash
-# FFD benchmark: regfem reg-ffd vs elastix (B-spline, Mattes MI, 3 resolutions) and plastimatch
-# (B-spline, MI) on the same digital-phantom pairs with a known field; time (wall clock,
-# whole process incl. I/O) and field RMSE inside the breast, medians over REPEATS runs.
-# Then a speed-accuracy sweep of reg-ffd (spacing x levels x iterations x bins).
+# FFD benchmark: regfem reg-ffd vs elastix (B-spline, 3 resolutions; Mattes MI as in its model
+# zoo, and its NormalizedMutualInformation metric) and plastimatch (B-spline, MI; and MSE on the
+# mono-modal pair as a check of its field convention) on the same digital-phantom pairs with a
+# known field; time (wall clock and CPU = user + sys, whole process incl. I/O) and field RMSE
+# inside the breast, medians over REPEATS runs (PEER_REPEATS for the secondary peer rows).
+# Then a speed-accuracy sweep of reg-ffd (spacing x levels x iterations x bins, both pairs).
 #
-#   tests/bench/ffd.sh [BUILD_DIR] [OUT_DIR]     env: REPEATS (3), THREADS (2), SWEEP (1), VOXEL (1.368)
+#   tests/bench/ffd.sh [BUILD_DIR] [OUT_DIR]
+#   env: REPEATS (3), PEER_REPEATS (1), THREADS (2), SWEEP (1), VOXEL (1.368)
 #
 # The machine is shared and noisy: quote medians, compare only runs of the same session.
 set -euo pipefail
 src="$(cd "$(dirname "$0")/../.." && pwd)"
 build="${1:-$src/build}"; out="${2:-$src/build/bench-ffd}"
-bin="$build/bin"; repeats="${REPEATS:-3}"; threads="${THREADS:-2}"; voxel="${VOXEL:-1.368}"
+bin="$build/bin"; repeats="${REPEATS:-3}"; peer_repeats="${PEER_REPEATS:-1}"; threads="${THREADS:-2}"; voxel="${VOXEL:-1.368}"
 command -v elastix >/dev/null && command -v plastimatch >/dev/null || "$src/scripts/setup.sh" --bench
 mkdir -p "$out"
 export OMP_NUM_THREADS="$threads"
@@ -61,7 +64,12 @@ cat > "$out/elastix_bspline.txt" <<'PAR'
 (AutomaticScalesEstimation "true")
 PAR
 
-plastimatch_parms() {  # $1 dir $2 output vf
+sed -e 's/(Metric "AdvancedMattesMutualInformation")/(Metric "NormalizedMutualInformation")/' \
+  "$out/elastix_bspline.txt" > "$out/elastix_bspline_nmi.txt"
+
+# plastimatch: its field (vf_out) holds ITK (LPS) components on the fixed grid, hence
+# `evaluate --lps`. MI with 32 bins, L-BFGS-B, 3 stages 40/20/10 mm at subsampling 4-4-2/2-2-1/1-1-1.
+plastimatch_parms() {  # $1 dir $2 output vf $3 metric
   cat <<PAR
 [GLOBAL]
 fixed=$1/fixed.nii.gz
@@ -72,19 +80,20 @@ vf_out=$2
 xform=bspline
 optim=lbfgsb
 impl=plastimatch
-metric=mi
+metric=$3
+mi_histogram_bins=32
 threading=openmp
-max_its=60
+max_its=100
 grid_spac=40 40 40
 res=4 4 2
 
 [STAGE]
-max_its=60
+max_its=100
 grid_spac=20 20 20
 res=2 2 1
 
 [STAGE]
-max_its=60
+max_its=100
 grid_spac=10 10 10
 res=1 1 1
 PAR
@@ -92,58 +101,71 @@ PAR
 
 table="$out/ffd-bench.md"
 {
-  echo "| pair | tool | wall s (median of $repeats) | CPU s (median) | RMSE mm | p95 mm | max mm | min det J |"
-  echo "| --- | --- | --- | --- | --- | --- | --- | --- |"
+  echo "| pair | tool | runs | wall s (median) | CPU s (median) | RMSE mm | p95 mm | max mm | min det J |"
+  echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 } > "$table"
 
 for pair in mono multi; do
   d="$out/$pair"; mkdir -p "$d"
   [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" $([ $pair = multi ] && echo --multimodal)
-  for tool in regfem elastix plastimatch; do
+  tools="regfem elastix elastix-nmi plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
+  for tool in $tools; do
     : > "$d/$tool.times"; : > "$d/$tool.cpu"
-    for r in $(seq "$repeats"); do
+    n=$repeats; case $tool in elastix-nmi|plastimatch*) n=$peer_repeats ;; esac
+    for r in $(seq "$n"); do
       t0=$(now); cpu; c0=$CPU
       case $tool in
         regfem) "$bin/reg-ffd" --quiet --threads "$threads" --fixed "$d/fixed.nii.gz" --moving "$d/moving.nii.gz" \
                   --output-field "$d/regfem_u.nii.gz" --report "$d/regfem.json" ;;
-        elastix) rm -rf "$d/elx"; mkdir -p "$d/elx"
-                 elastix -f "$d/fixed.nii.gz" -m "$d/moving.nii.gz" -p "$out/elastix_bspline.txt" -out "$d/elx" \
-                   -threads "$threads" > "$d/elx/log.txt" 2>&1
-                 transformix -def all -tp "$d/elx/TransformParameters.0.txt" -out "$d/elx" > "$d/elx/tlog.txt" 2>&1 ;;
-        plastimatch) plastimatch_parms "$d" "$d/plastimatch_u.nii.gz" > "$d/plastimatch.parms"
-                     plastimatch register "$d/plastimatch.parms" > "$d/plastimatch.log" 2>&1 ;;
+        elastix|elastix-nmi)
+          par="$out/elastix_bspline.txt"; [ $tool = elastix-nmi ] && par="$out/elastix_bspline_nmi.txt"
+          rm -rf "$d/$tool"; mkdir -p "$d/$tool"
+          elastix -f "$d/fixed.nii.gz" -m "$d/moving.nii.gz" -p "$par" -out "$d/$tool" \
+            -threads "$threads" > "$d/$tool/log.txt" 2>&1
+          transformix -def all -tp "$d/$tool/TransformParameters.0.txt" -out "$d/$tool" > "$d/$tool/tlog.txt" 2>&1 ;;
+        plastimatch|plastimatch-mse)
+          metric=mi; [ $tool = plastimatch-mse ] && metric=mse
+          plastimatch_parms "$d" "$d/${tool}_u.nii.gz" $metric > "$d/$tool.parms"
+          plastimatch register "$d/$tool.parms" > "$d/$tool.log" 2>&1 ;;
       esac
       echo "$(now) - $t0" | bc -l >> "$d/$tool.times"
       cpu; echo "$CPU - $c0" | bc -l >> "$d/$tool.cpu"
     done
     case $tool in
       regfem) ev=$("$bin/bench-ffd" evaluate "$d" "$d/regfem_u.nii.gz") ;;
-      elastix) ev=$("$bin/bench-ffd" evaluate "$d" "$(ls "$d"/elx/deformationField.*)" --lps) ;;
-      plastimatch) ev=$("$bin/bench-ffd" evaluate "$d" "$d/plastimatch_u.nii.gz" --lps) ;;
+      elastix*) ev=$("$bin/bench-ffd" evaluate "$d" "$(ls "$d"/$tool/deformationField.*)" --lps) ;;
+      plastimatch*) ev=$("$bin/bench-ffd" evaluate "$d" "$d/${tool}_u.nii.gz" --lps) ;;
     esac
     read -r rmse mx p95 jmin folded <<< "$ev"
     t=$(median < "$d/$tool.times"); c=$(median < "$d/$tool.cpu")
-    printf "| %s | %s | %.1f | %.1f | %.3f | %.3f | %.2f | %.3f |\n" "$pair" "$tool" "$t" "$c" "$rmse" "$p95" "$mx" "$jmin" >> "$table"
+    printf "| %s | %s | %d | %.1f | %.1f | %.3f | %.3f | %.2f | %.3f |\n" "$pair" "$tool" "$n" "$t" "$c" "$rmse" "$p95" "$mx" "$jmin" >> "$table"
     echo "$pair $tool: ${t}s wall, ${c}s CPU, RMSE ${rmse} mm" >&2
   done
 done
+echo "load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$table"
 cat "$table"
 
 [ "${SWEEP:-1}" = 1 ] || exit 0
-# Speed-accuracy sweep on the mono-modal pair (one run each); the default is marked.
+# Speed-accuracy sweep on both pairs (one run each); the default is marked.
 sweep="$out/ffd-sweep.md"
-d="$out/mono"
 {
-  echo "| spacing mm | levels | max iterations | bins | wall s | CPU s | RMSE mm | p95 mm | min det J |"
-  echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+  echo "| spacing mm | levels | max iterations | bins | mono wall s | mono CPU s | mono RMSE mm | multi wall s | multi CPU s | multi RMSE mm | multi / mono |"
+  echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 } > "$sweep"
 for spacing in 5 10 20; do for levels in 2 3; do for its in 50 150; do for bins in 32 64; do
-  t0=$(now); cpu; c0=$CPU
-  "$bin/reg-ffd" --quiet --threads "$threads" --fixed "$d/fixed.nii.gz" --moving "$d/moving.nii.gz" \
-    --output-field "$d/sweep_u.nii.gz" --spacing $spacing --levels $levels --max-iterations $its --bins $bins
-  t=$(echo "$(now) - $t0" | bc -l); cpu; c=$(echo "$CPU - $c0" | bc -l)
-  read -r rmse mx p95 jmin folded <<< "$("$bin/bench-ffd" evaluate "$d" "$d/sweep_u.nii.gz")"
+  row=""
+  for pair in mono multi; do
+    d="$out/$pair"
+    t0=$(now); cpu; c0=$CPU
+    "$bin/reg-ffd" --quiet --threads "$threads" --fixed "$d/fixed.nii.gz" --moving "$d/moving.nii.gz" \
+      --output-field "$d/sweep_u.nii.gz" --spacing $spacing --levels $levels --max-iterations $its --bins $bins
+    t=$(echo "$(now) - $t0" | bc -l); cpu; c=$(echo "$CPU - $c0" | bc -l)
+    read -r rmse mx p95 jmin folded <<< "$("$bin/bench-ffd" evaluate "$d" "$d/sweep_u.nii.gz")"
+    row="$row $(printf "| %.1f | %.1f | %.3f " "$t" "$c" "$rmse")"
+    [ $pair = mono ] && mono_rmse=$rmse || multi_rmse=$rmse
+  done
   mark=""; [ $spacing = 10 ] && [ $levels = 3 ] && [ $its = 150 ] && [ $bins = 64 ] && mark=" **(default)**"
-  printf "| %s | %s | %s | %s%s | %.1f | %.1f | %.3f | %.3f | %.3f |\n" $spacing $levels $its $bins "$mark" "$t" "$c" "$rmse" "$p95" "$jmin" >> "$sweep"
+  printf "| %s | %s | %s | %s%s %s| %.2f |\n" $spacing $levels $its $bins "$mark" "$row" "$(echo "$multi_rmse / $mono_rmse" | bc -l)" >> "$sweep"
 done; done; done; done
+echo "load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$sweep"
 cat "$sweep"

@@ -73,30 +73,28 @@ TEST(FfdPhantom, RecoversTheKnownWarpInsideTheBreast) {
   mono_rmse = e.rmse;
   std::printf("mono-modal: RMSE %.3f mm (max %.3f, before %.3f) in %.1f s, det J min %.3f\n", e.rmse, e.max, e.before,
               r.report.seconds, r.report.details["jacobian_min"].get<double>());
-  EXPECT_LE(e.rmse, 0.3);
+  EXPECT_LE(e.rmse, 0.3);   // issue 4's acceptance
+  EXPECT_LE(e.rmse, 0.2);   // regression guard: measured 0.14-0.15 mm
   EXPECT_GT(r.report.details["jacobian_min"].get<double>(), 0);
   EXPECT_EQ(r.report.details["folded_fraction"].get<double>(), 0);
 }
 
-// Issue 4 asks for a multimodal RMSE within 1.5x of the mono-modal one. Measured here: 0.26 mm
-// vs 0.10 mm (2.5x) with 128 bins, 0.31 mm with the default 64 bins. The test holds what is met —
-// the seed's 0.3 mm bar and no folding — and a 3x ratio, and prints the ratio.
+// Issue 4 asks for a multimodal RMSE within 1.5x of the mono-modal one. Measured (defaults,
+// 2 x 2 x 2.5 mm phantom): 0.26 mm vs 0.14 mm, 1.8-1.9x — the 1.5x target is not met; the
+// remap (v − 450)²/200 amplifies the moving image's noise ~3.5x in fat and turns partial-volume
+// edges non-monotonic. This test holds what is met (the seed's 0.3 mm bar, no folding, ≤ 2.1x).
 TEST(FfdPhantom, MultiModalWithANonMonotonicRemap) {
   const auto& f = fixture();
   ImageF moving = f.phantom.image;
   for (float& v : moving.voxels) v = static_cast<float>((v - 450.0) * (v - 450.0) / 200.0);  // non-monotonic
-  FfdParams p;
-  p.bins = 128;
-  const auto r = FfdRegistration(p).run(f.warped.image, moving, null_progress());
+  const auto r = FfdRegistration().run(f.warped.image, moving, null_progress());
   const FieldError e = breast_error(r.transform, f.warped);
   if (mono_rmse <= 0)  // run alone (e.g. --gtest_filter): measure the mono-modal reference here
     mono_rmse = breast_error(FfdRegistration().run(f.warped.image, f.phantom.image, null_progress()).transform, f.warped).rmse;
   std::printf("multi-modal: RMSE %.3f mm (max %.3f) in %.1f s: %.2fx mono-modal\n", e.rmse, e.max, r.report.seconds,
               e.rmse / mono_rmse);
-  // Measured on main (2 threads): 0.315 mm, 1.87x mono-modal — above issue 4's 1.5x target and
-  // the seed's 0.3 mm bar. This guards against regressions; the target stays open in the issue.
-  EXPECT_LE(e.rmse, 0.4);
-  EXPECT_LE(e.rmse, 2.5 * mono_rmse);
+  EXPECT_LE(e.rmse, 0.3);
+  EXPECT_LE(e.rmse, 2.1 * mono_rmse);
   EXPECT_GT(r.report.details["jacobian_min"].get<double>(), 0);
 }
 
