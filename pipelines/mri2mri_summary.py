@@ -1,12 +1,14 @@
-"""mri2mri_summary.py OUT_DIR VOLUNTEER...: the markdown summary of pipelines/mri2mri.sh —
+"""mri2mri_summary.py OUT_DIR TAG VOLUNTEER...: the markdown summary of pipelines/mri2mri.sh —
 Table 1 (θ* vs θ_true), Table 2 (landmark distances after T_m and after T = T_r ∘ T_m),
-Table 3 (T, T_m, T_r over the fibroglandular tissue), the registration verification RMSE and
-the recovery of the extra deformation, with links to the figures."""
+Table 3 (T, T_m, T_r over the fibroglandular tissue, estimated and true), the registration
+verification RMSE, the recovery of the extra deformation and of the total motion, timings, with
+links to the figures. Every number is read from the files the tools wrote."""
 import json
 import os
+import statistics
 import sys
 
-out, volunteers = sys.argv[1], sys.argv[2:]
+out, tag, volunteers = sys.argv[1], sys.argv[2], sys.argv[3:]
 
 
 def load(path):
@@ -14,40 +16,98 @@ def load(path):
         return json.load(f)
 
 
-print("# MRI-to-MRI experiment on phantom volunteers\n")
-print("Seed 000 (Babarenda Gamage et al.) reproduced with known truth; every number below is measured.\n")
+def field(j):
+    return j.get("field", j)
+
+
+def fit_stats(m):
+    rows = load(os.path.join(m, "fit", "evaluations.json"))
+    ok = [r for r in rows if r.get("ok")]
+    secs = []
+    for r in ok:
+        p = os.path.join(r["dir"], "objective.json")
+        if os.path.exists(p):
+            secs.append(load(p))
+    return rows, ok, secs
+
+
+print(f"# MRI-to-MRI experiment on phantom volunteers ({tag})\n")
+print("Seed 000 (Babarenda Gamage et al.) reproduced with known truth; every number below is measured by the "
+      "pipeline's tools. The acquired supine images come from a finer FE mesh than the model's.\n")
 print("## Table 1: material parameters\n")
-print("| volunteer | θ_breast* (Pa) | θ_breast true | error | θ_muscle* (Pa) | θ_muscle true | error | Φ_MSE (mm²) | evaluations |")
-print("|---|---|---|---|---|---|---|---|---|")
+print("| volunteer | θ_breast* (Pa) | true | error | θ_muscle* (Pa) | true | error | Φ_MSE(θ*) (mm²) | evaluations (failed) | stop | wall (s) |")
+print("|---|---|---|---|---|---|---|---|---|---|---|")
 for v in volunteers:
-    tb, tm, TB, TM = (float(x) for x in open(os.path.join(out, v, "theta.txt")).read().split())
-    fit = load(os.path.join(out, v, "fit", "report.json"))
+    m = os.path.join(out, v, tag)
+    tb, tm, TB, TM = (float(x) for x in open(os.path.join(m, "theta.txt")).read().split())
+    fit = load(os.path.join(m, "fit", "report.json"))
+    rows, ok, _ = fit_stats(m)
+    wall = open(os.path.join(m, "fit", "wall_seconds.txt")).read().strip()
     print(f"| {v} | {tb:.1f} | {TB:.0f} | {100 * (tb - TB) / TB:+.1f}% | {tm:.1f} | {TM:.0f} | {100 * (tm - TM) / TM:+.1f}% "
-          f"| {fit['residual']:.3g} | {fit['iterations']} |")
+          f"| {fit['residual']:.3g} | {len(rows)} ({len(rows) - len(ok)}) | {fit['details']['stop_reason']} | {wall} |")
+
 print("\n## Table 2: landmark distances to the acquired supine positions (mm)\n")
-print("| volunteer | landmark | after T_m | after T = T_r ∘ T_m |")
+print("| volunteer | landmark | after T_m(θ*) | after T = T_r ∘ T_m |")
 print("|---|---|---|---|")
 for v in volunteers:
-    a = load(os.path.join(out, v, "final", "tre_Tm.json"))
-    b = load(os.path.join(out, v, "final", "tre_T.json"))
-    la = {r["name"]: r["error_mm"] for r in a.get("landmarks", {}).get("per_landmark", [])} if isinstance(a.get("landmarks"), dict) else {}
-    lb = {r["name"]: r["error_mm"] for r in b.get("landmarks", {}).get("per_landmark", [])} if isinstance(b.get("landmarks"), dict) else {}
+    f = os.path.join(out, v, tag, "final")
+    a = load(os.path.join(f, "tre_Tm.json"))
+    b = load(os.path.join(f, "tre_T.json"))
+
+    def per(j):
+        lm = j.get("landmarks", {})
+        rows = lm.get("landmarks", []) if isinstance(lm, dict) else []
+        # The breast landmarks (seed Table 2: six to eight inside the breast); the sternal ones fix the frame.
+        return {r["name"]: r["error_mm"] for r in rows if not r["name"].startswith(("sterno", "lower_sternum"))}
+    la, lb = per(a), per(b)
     for name in lb:
         print(f"| {v} | {name} | {la.get(name, float('nan')):.2f} | {lb[name]:.2f} |")
+    if lb:
+        vals = list(lb.values())
+        print(f"| {v} | **mean ± std (max)** | {statistics.mean(la.values()):.2f} | "
+              f"**{statistics.mean(vals):.2f} ± {statistics.pstdev(vals):.2f} ({max(vals):.2f})** |")
+
 print("\n## Table 3: displacements over the fibroglandular tissue (mean ± std, mm)\n")
 for v in volunteers:
-    print(f"### {v}\n")
-    print(open(os.path.join(out, v, "final", "table3.md")).read())
-print("## Registration verification and recovery of the extra deformation\n")
-print("| volunteer | verification RMSE (mm) | extra-deformation error in gland, mean (mm) |")
-print("|---|---|---|")
+    f = os.path.join(out, v, tag, "final")
+    print(f"### {v}: estimated (T_m at θ*, T_r from the registration)\n")
+    print(open(os.path.join(f, "table3.md")).read())
+    print(f"### {v}: truth (T_m at θ_true on the truth mesh, T_r = the extra deformation)\n")
+    print(open(os.path.join(f, "table3_true.md")).read())
+
+print("## Registration verification and recovery (fibroglandular tissue)\n")
+print("| volunteer | verification: T_r vs known deformation, RMSE (mm) | T_r(θ*) vs extra deformation, mean (mm) | "
+      "T vs true motion, mean (mm) | T_m(θ*) vs T_m(θ_true), mean (mm) |")
+print("|---|---|---|---|---|")
 for v in volunteers:
-    ver = load(os.path.join(out, v, "truth", "verify.json"))
-    rec = load(os.path.join(out, v, "final", "extra_recovery.json"))
-    f1 = ver.get("field", ver); f2 = rec.get("field", rec)
-    print(f"| {v} | {f1.get('rmse_mm', float('nan')):.3f} | {f2.get('mean_error_mm', float('nan')):.3f} |")
+    w = os.path.join(out, v)
+    f = os.path.join(w, tag, "final")
+    ver = field(load(os.path.join(w, "truth", "verify.json")))
+    rec = field(load(os.path.join(f, "extra_recovery.json")))
+    tot = field(load(os.path.join(f, "total_error.json")))
+    mod = field(load(os.path.join(f, "model_error.json")))
+    print(f"| {v} | {ver.get('rmse_mm', float('nan')):.3f} | {rec.get('mean_mm', float('nan')):.3f} | "
+          f"{tot.get('mean_mm', float('nan')):.3f} | {mod.get('mean_mm', float('nan')):.3f} |")
+
+print("\n## Time per evaluation (median over the successful evaluations, wall s, shared 2-core machine)\n")
+print("| volunteer | FE solve | FE-warp | affine + FFD | model nodes | model tets |")
+print("|---|---|---|---|---|---|")
+for v in volunteers:
+    m = os.path.join(out, v, tag)
+    _, _, secs = fit_stats(m)
+    q = load(os.path.join(m, "mesh_report.json"))["quality"]
+    med = lambda k: statistics.median(s[k] for s in secs) if secs else float("nan")
+    print(f"| {v} | {med('fe_seconds'):.1f} | {med('warp_seconds'):.1f} | {med('registration_seconds'):.1f} | "
+          f"{q['nodes']} | {q['tets']} |")
+
 print("\n## Figures\n")
 for v in volunteers:
-    for fig in ("fig_model_simulated", "fig_acquired", "fig_Tr_arrows", "fig_difference_before", "fig_difference_after"):
-        print(f"- {v}: [{fig}]({v}/final/{fig}.png)")
-    print(f"- {v}: |T_r| on the supine skin (ParaView): {v}/final/supine_skin_Tr.vtu")
+    for fig in ("fig_model_simulated", "fig_acquired", "fig_Tr_arrows", "fig_Tr_arrows_coronal",
+                "fig_registration_simulated", "fig_difference_before", "fig_difference_after"):
+        p = os.path.join(v, tag, "final", fig + ".png")
+        if os.path.exists(os.path.join(out, p)):
+            print(f"- {v}: [{fig}]({p})")
+    p = os.path.join(v, tag, "final", "supine_skin_Tr.vtu")
+    if os.path.exists(os.path.join(out, p)):
+        print(f"- {v}: |T_r| on the supine skin (ParaView): {p}")
+    print(f"- {v}: every evaluation: {v}/{tag}/fit/evaluations.md")

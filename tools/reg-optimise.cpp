@@ -28,14 +28,19 @@ reg::ParameterSpec parse_param(const std::string& text) {
   reg::ParameterSpec s;
   s.name = text.substr(0, eq);
   std::stringstream rest(text.substr(eq + 1));
-  std::string a, b, c;
+  std::string a, b, c, scale;
   std::getline(rest, a, ':');
   std::getline(rest, b, ':');
   std::getline(rest, c, ':');
+  std::getline(rest, scale, ':');
+  reg::require(scale.empty() || scale == "log" || scale == "linear",
+               "--param '" + text + "': the fourth field must be log or linear");
+  s.log_scale = scale == "log";
   try {
     s.lower = std::stod(a);
     s.upper = std::stod(b);
-    s.initial = c.empty() ? 0.5 * (s.lower + s.upper) : std::stod(c);
+    s.initial = !c.empty() ? std::stod(c) : s.log_scale && s.lower > 0 ? std::sqrt(s.lower * s.upper)
+                                                                       : 0.5 * (s.lower + s.upper);
   } catch (const std::exception&) {
     reg::fail("--param '" + text + "': bounds must be numbers (NAME=LOWER:UPPER:INITIAL)");
   }
@@ -71,14 +76,16 @@ int main(int argc, char** argv) {
                      "default). Each evaluation runs COMMAND with {NAME} replaced by each parameter's value, {dir} by "
                      "a fresh evaluation folder and {report} by the JSON file the command must write; the objective is "
                      "read from the key given by --objective. Evaluations are cached in WORK/evaluations.json, so an "
-                     "interrupted search resumes without redoing finished evaluations.",
+                     "interrupted search resumes without redoing finished evaluations. A failed evaluation (non-zero exit, no "
+                     "report) is recorded and, with --on-failure penalty, scored as 10x the worst objective so far so "
+                     "the search steps away; with --on-failure stop the search ends cleanly with the best point so far.",
                      "reg-optimise --param theta_breast=50:500:200 --param theta_muscle=50:500:200 "
                      "--evaluate 'pipelines/mri2mri-eval.sh {theta_breast} {theta_muscle} {dir} {report}' "
                      "--objective phi_mse --work-dir out/fit --table out/fit/table.md --report out/fit/report.json");
   std::vector<std::string> param_texts;
   std::string command, objective_key = "objective", work_dir, table_path, algorithm = "bobyqa", on_failure = "penalty";
   reg::BoundedSearchParams params;
-  tool.app.add_option("--param", param_texts, "NAME=LOWER:UPPER:INITIAL (repeat per parameter)")->required();
+  tool.app.add_option("--param", param_texts, "NAME=LOWER:UPPER[:INITIAL[:log]] (repeat per parameter; log: search in log NAME)")->required();
   tool.app.add_option("--evaluate", command, "Shell command computing one evaluation")->required();
   tool.app.add_option("--objective", objective_key, "Key of the objective in the command's JSON report");
   tool.app.add_option("--work-dir", work_dir, "Folder for evaluation folders and the cache")->required();

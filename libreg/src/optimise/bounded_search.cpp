@@ -50,9 +50,18 @@ bool same_point(const std::vector<double>& a, const std::vector<double>& b, cons
   return true;
 }
 
-double evaluate(const std::vector<double>& theta, std::vector<double>& /*grad*/, void* data) {
+// The optimiser's coordinates: θ, or log θ for log-scaled parameters.
+double to_search(const ParameterSpec& s, double theta) { return s.log_scale ? std::log(theta) : theta; }
+double from_search(const ParameterSpec& s, double y) {
+  // exp(log(θ)) may differ from θ by an ulp: clamp so a bound stays exactly a bound.
+  return s.log_scale ? std::clamp(std::exp(y), s.lower, s.upper) : y;
+}
+
+double evaluate(const std::vector<double>& y, std::vector<double>& /*grad*/, void* data) {
   auto& st = *static_cast<SearchState*>(data);
   auto& result = *st.result;
+  std::vector<double> theta(y.size());
+  for (std::size_t i = 0; i < y.size(); ++i) theta[i] = from_search((*st.specs)[i], y[i]);
   Evaluation e;
   e.index = static_cast<int>(result.evaluations.size());
   e.theta = theta;
@@ -122,6 +131,7 @@ BoundedSearchResult minimise_bounded(const std::vector<ParameterSpec>& specs, co
             "parameter '" + s.name + "': lower bound must be below the upper bound");
     require(s.initial >= s.lower && s.initial <= s.upper,
             "parameter '" + s.name + "': initial value lies outside its bounds");
+    require(!s.log_scale || s.lower > 0, "parameter '" + s.name + "': a log-scaled parameter needs lower > 0");
   }
   Timer timer;
   BoundedSearchResult result;
@@ -132,9 +142,9 @@ BoundedSearchResult minimise_bounded(const std::vector<ParameterSpec>& specs, co
   nlopt::opt opt(to_nlopt(algorithm), n);
   std::vector<double> lo(n), hi(n), x(n), step(n);
   for (unsigned i = 0; i < n; ++i) {
-    lo[i] = specs[i].lower;
-    hi[i] = specs[i].upper;
-    x[i] = specs[i].initial;
+    lo[i] = to_search(specs[i], specs[i].lower);
+    hi[i] = to_search(specs[i], specs[i].upper);
+    x[i] = to_search(specs[i], specs[i].initial);
     step[i] = params.initial_step_fraction * (hi[i] - lo[i]);
   }
   opt.set_lower_bounds(lo);

@@ -23,6 +23,8 @@ struct ParameterSpec {
   std::string name;
   double lower = 0, upper = 1;   // box bounds (lower < upper)
   double initial = 0.5;          // inside [lower, upper]
+  bool log_scale = false;        // search in log θ (needs lower > 0): steps and tolerances are
+                                 // relative, as suits stiffnesses that span a decade
 };
 
 enum class SearchAlgorithm { Bobyqa, Cobyla, NelderMead, Subplex };
