@@ -12,6 +12,7 @@ model="$1"; theta_b="$2"; theta_m="$3"; out="$4"; report="$5"
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 PY="${REGFEM_PYTHON:-/usr/bin/python3}"
 mkdir -p "$out"
+model="$(cd "$model" && pwd)"
 # shellcheck source=/dev/null
 source "$model/ffd.env"
 vol="$VOLUNTEER_DIR"

@@ -11,9 +11,12 @@
 # x plane: symmetry; cranial and caudal z planes: z fixed, sliding in x–y).
 # Usage: mri2mri-scene.sh VOLUNTEER_DIR THETA_BREAST THETA_MUSCLE OUT_DIR  (reads VOLUNTEER_DIR/scene.env)
 set -euo pipefail
-vol="$1"; tb="$2"; tm="$3"; out="$4"
+tb="$2"; tm="$3"
+# Paths inside a scene are relative to the scene file: write absolute ones.
+vol="$(cd "$1" && pwd)"; mkdir -p "$4"; out="$(cd "$4" && pwd)"
 # shellcheck source=/dev/null
 source "$vol/scene.env"
+SLIDE_NODES="$vol/slide_nodes.json"
 kb=$(awk -v m="$tb" -v r="$BULK_RATIO" 'BEGIN{printf "%.6g", m*r}')
 km=$(awk -v m="$tm" -v r="$BULK_RATIO" 'BEGIN{printf "%.6g", m*r}')
 cat <<JSON

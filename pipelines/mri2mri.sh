@@ -11,15 +11,17 @@
 #      capture range is limited, and far from θ_true a failed registration reports a small |T_r|)
 #   5. tables (θ* vs θ_true, landmark distances, T/T_m/T_r), verification, figures, VTU, summary.md
 # Usage: mri2mri.sh [--preset ci|demo|full] [--no-extra] [--volunteers "v1 v2"] [--cell-size MM]
-#                   [--ffd "REG-FFD ARGS"] [--max-evaluations N] [--tag NAME] [--no-figures] OUT_DIR
+#                   [--ffd "REG-FFD ARGS"] [--max-evaluations N] [--shape-evaluations N] [--tag NAME]
+#                   [--no-figures] OUT_DIR
 # A volunteer's phantom and truth (OUT/vN/phantom, truth, acquired_*) are reused when they were
 # made with the same settings, so runs that only change the model (--cell-size, --ffd, --tag) share
 # them; the model's outputs go to OUT/vN/TAG (default TAG: model). The tools must be on PATH
-# (scripts/demo.sh puts build/bin there). Env: REGFEM_MRI2MRI_MAX_EVALUATIONS caps evaluations.
+# (scripts/demo.sh puts build/bin there). Env: REGFEM_MRI2MRI_MAX_EVALUATIONS and
+# REGFEM_MRI2MRI_SHAPE_EVALUATIONS cap the evaluations of stage 2 (Φ_MSE) and stage 1 (shape).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 PY="${REGFEM_PYTHON:-/usr/bin/python3}"
-preset=demo; extra=1; volunteers="v1 v2"; cell=""; ffd=""; maxeval=""; tag=model; figures=1
+preset=demo; extra=1; volunteers="v1 v2"; cell=""; ffd=""; maxeval=""; shape_eval=""; tag=model; figures=1
 while [[ $# -gt 1 ]]; do
   case "$1" in
     --preset) preset="$2"; shift 2 ;;
@@ -28,25 +30,31 @@ while [[ $# -gt 1 ]]; do
     --cell-size) cell="$2"; shift 2 ;;
     --ffd) ffd="$2"; shift 2 ;;
     --max-evaluations) maxeval="$2"; shift 2 ;;
+    --shape-evaluations) shape_eval="$2"; shift 2 ;;
     --tag) tag="$2"; shift 2 ;;
     --no-figures) figures=0; shift ;;
     *) echo "mri2mri.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
-[[ $# -eq 1 ]] || { echo "usage: mri2mri.sh [--preset ci|demo|full] [--no-extra] [--volunteers LIST] [--cell-size MM] [--ffd ARGS] [--max-evaluations N] [--tag NAME] [--no-figures] OUT_DIR" >&2; exit 2; }
-out="$1"; mkdir -p "$out"
+[[ $# -eq 1 ]] || { echo "usage: mri2mri.sh [--preset ci|demo|full] [--no-extra] [--volunteers LIST] [--cell-size MM] [--ffd ARGS] [--max-evaluations N] [--shape-evaluations N] [--tag NAME] [--no-figures] OUT_DIR" >&2; exit 2; }
+mkdir -p "$1"; out="$(cd "$1" && pwd)"
 log() { echo "mri2mri: $*" >&2; }
 
 # Speed-accuracy presets: voxel size, truth and model FE cell sizes (mm), FFD settings, optimiser budget.
 case "$preset" in
-  ci)   VOXEL="4 4 6";     TRUTH_CELL=10; CELL=15; FFD_ARGS="--spacing 16 --levels 2 --bins 32 --max-iterations 30"; SHAPE_EVAL=8;  MAXEVAL=5 ;;
-  demo) VOXEL="3 3 5";     TRUTH_CELL=7;  CELL=10; FFD_ARGS="--spacing 12 --levels 3 --bins 32 --max-iterations 40"; SHAPE_EVAL=14; MAXEVAL=12 ;;
-  full) VOXEL="1.5 1.5 2.5"; TRUTH_CELL=5; CELL=7; FFD_ARGS="--spacing 10 --levels 3 --bins 48 --max-iterations 80"; SHAPE_EVAL=20; MAXEVAL=25 ;;
+  ci)   VOXEL="4 4 6";     TRUTH_CELL=10; CELL=15; FFD_ARGS="--spacing 16 --levels 2 --metric ncc --max-iterations 30"; SHAPE_EVAL=8;  MAXEVAL=5 ;;
+  demo) VOXEL="3 3 5";     TRUTH_CELL=7;  CELL=10; FFD_ARGS="--spacing 12 --levels 3 --metric ncc --max-iterations 40"; SHAPE_EVAL=14; MAXEVAL=12 ;;
+  full) VOXEL="1.5 1.5 2.5"; TRUTH_CELL=5; CELL=7; FFD_ARGS="--spacing 10 --levels 3 --metric ncc --max-iterations 80"; SHAPE_EVAL=20; MAXEVAL=25 ;;
   *) echo "mri2mri.sh: unknown preset $preset" >&2; exit 2 ;;
 esac
+# NCC, not the seed's NMI: on these phantom pairs reg-ffd/reg-affine's NMI line search often finds no
+# descent from the start (1 iteration, T_r = 0, so Φ_MSE = 0 at a wrong θ); NCC (same T2 contrast in
+# prone and supine) registers them (docs/mri2mri.md). --ffd "... --metric nmi" restores NMI.
+AFFINE_ARGS="--metric ncc"
 [[ -n "$cell" ]] && CELL="$cell"
-[[ -n "$ffd" ]] && FFD_ARGS="$ffd"
+if [[ -n "$ffd" ]]; then FFD_ARGS="$ffd"; [[ "$ffd" == *nmi* ]] && AFFINE_ARGS="--metric nmi --bins 32"; fi
 MAXEVAL="${maxeval:-${REGFEM_MRI2MRI_MAX_EVALUATIONS:-$MAXEVAL}}"
+SHAPE_EVAL="${shape_eval:-${REGFEM_MRI2MRI_SHAPE_EVALUATIONS:-$SHAPE_EVAL}}"
 FACET_DISTANCE=3
 BULK_RATIO=50
 # θ box (Pa), searched in log θ; BOBYQA starts at the box's geometric centre.
@@ -122,7 +130,7 @@ for v in $volunteers; do
   fi
   echo "FFD_ARGS=\"$FFD_ARGS\"" > "$M/ffd.env"
   echo "VOLUNTEER_DIR=\"$W\"" >> "$M/ffd.env"
-  echo "AFFINE_ARGS=\"--bins 32\"" >> "$M/ffd.env"
+  echo "AFFINE_ARGS=\"$AFFINE_ARGS\"" >> "$M/ffd.env"
 
   rm -rf "$M/fit" "$M/fit-shape"; mkdir -p "$M/fit" "$M/fit-shape"
   start=$(date +%s.%N)
@@ -193,4 +201,5 @@ for v in $volunteers; do
 done
 
 "$PY" "$here/mri2mri_summary.py" "$out" "$tag" $volunteers > "$out/summary-$tag.md"
+[[ "$tag" == model ]] && cp "$out/summary-$tag.md" "$out/summary.md"
 log "summary: $out/summary-$tag.md"

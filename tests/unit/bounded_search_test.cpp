@@ -93,3 +93,36 @@ TEST(BoundedSearch, RejectsBadSpecs) {
   EXPECT_THROW(minimise_bounded({{"a", 5, 1, 3}}, bowl, p, null_progress()), Error);
   EXPECT_THROW(minimise_bounded({{"a", 0, 1, 3}}, bowl, p, null_progress()), Error);
 }
+
+TEST(BoundedSearch, LogScaledParametersFindTheMinimumAndHitBoundsExactly) {
+  // Φ = (log θ_b − log 106)² + (log θ_m − log 190)²: in log coordinates a round bowl.
+  auto logbowl = [](const std::vector<double>& t, std::string&) -> std::optional<double> {
+    EXPECT_GT(t[0], 0.0);
+    const double a = std::log(t[0] / 106.0), b = std::log(t[1] / 190.0);
+    return a * a + b * b;
+  };
+  ParameterSpec sb{"theta_breast", 75, 750, 237}, sm{"theta_muscle", 75, 750, 237};
+  sb.log_scale = sm.log_scale = true;
+  BoundedSearchParams p;
+  p.max_evaluations = 60;
+  p.xtol_rel = 1e-6;
+  const auto r = minimise_bounded({sb, sm}, logbowl, p, null_progress());
+  ASSERT_EQ(r.best_theta.size(), 2u);
+  EXPECT_NEAR(r.best_theta[0], 106.0, 0.5);
+  EXPECT_NEAR(r.best_theta[1], 190.0, 1.0);
+  // Every evaluated θ lies in the box (physical units), and the first is the initial point.
+  for (const auto& e : r.evaluations) {
+    EXPECT_GE(e.theta[0], 75.0);
+    EXPECT_LE(e.theta[0], 750.0);
+  }
+  EXPECT_NEAR(r.evaluations.front().theta[0], 237.0, 1e-9);
+  // A minimum beyond the box lands exactly on the bound, not an ulp away from it.
+  ParameterSpec lo{"a", 150, 750, 300};
+  lo.log_scale = true;
+  const auto r2 = minimise_bounded({lo, sm}, logbowl, p, null_progress());
+  EXPECT_EQ(r2.best_theta[0], 150.0);
+  // log scaling needs a positive lower bound.
+  ParameterSpec bad{"c", 0, 10, 5};
+  bad.log_scale = true;
+  EXPECT_THROW(minimise_bounded({bad}, logbowl, p, null_progress()), Error);
+}
