@@ -304,7 +304,11 @@ def cmd_validate(a):
         out["max_detj"] = float(jj.max())
     if a.lm_prone and a.lm_supine:
         lp, ls = read_lm(a.lm_prone), read_lm(a.lm_supine)
-        comp = np.moveaxis(u, -1, 0)
+        uf = u
+        if a.u_full:  # the field before zeroing outside the volume (points on the skin)
+            _, uf = load_nii(a.u_full)
+            uf = uf.reshape(uf.shape[:3] + (3,)).astype(np.float64)
+        comp = np.moveaxis(uf, -1, 0)
         for n in a.names:
             if n in lp and n in ls:
                 d = [trilinear(comp[c], ui.affine, lp[n]) for c in range(3)]
@@ -413,6 +417,7 @@ def main():
         q.add_argument(k, required=True, dest=None if k != "-o" else "output")
     q.add_argument("--detj"); q.add_argument("--lm-prone"); q.add_argument("--lm-supine"); q.add_argument("--attempts")
     q.add_argument("--names", nargs="+", default=["tumour", "nipple"]); q.add_argument("--params")
+    q.add_argument("--u-full")
     q = s.add_parser("status"); q.add_argument("--cases", nargs="+", required=True); q.add_argument("-o", dest="output", required=True)
     q = s.add_parser("summary"); q.add_argument("files", nargs="+"); q.add_argument("-o", dest="output", default="-")
     a = p.parse_args()

@@ -204,23 +204,26 @@ PY
   log "attempt $k (w=$w, sigma=$sig, cap $iters, $steps steps, $control): tumour/nipple/minJ = ${verdict#* }"
   if [[ "$verdict" == met* ]]; then met=1; break; fi
 done
-"$PY" - "$tol_t" "$tol_n" "$met" "$n_landmarks" <<'PY'
+# CPU seconds of the tools so far (user + system of the children), for throughput figures.
+cpu=$(times | tail -1 | awk '{ s = 0; for (i = 1; i <= 2; ++i) { split($i, a, "m"); s += a[1] * 60 + a[2] } printf "%.2f", s }')
+"$PY" - "$tol_t" "$tol_n" "$met" "$n_landmarks" "$cpu" "$((SECONDS - t_start))" <<'PY'
 import json, sys
 tt, tn, met, n = float(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+cpu, wall = float(sys.argv[5]), float(sys.argv[6])
 hist = json.load(open("attempts.json"))
 best = hist[-1] if met else min(hist, key=lambda a: max(a["tumour_mm"] / tt, a["nipple_mm"] / tn) + (1e9 if a["min_detj"] <= 0 else 0))
 rig = json.load(open("rigid.json"))
 nicp = json.load(open("nicp.json"))
 out = {"achieved": {"tumour_mm": best["tumour_mm"], "nipple_mm": best["nipple_mm"], "min_detj": best["min_detj"],
                     "met": bool(met), "attempts": len(hist), "chosen_attempt": best["attempt"],
-                    "tumour_tolerance_mm": tt, "nipple_tolerance_mm": tn, "lddmm_landmarks": n},
+                    "tumour_tolerance_mm": tt, "nipple_tolerance_mm": tn, "lddmm_landmarks": n,
+                    "cpu_seconds": cpu, "wall_seconds": wall},
        "attempts": hist, "rigid": rig, "nicp": nicp}
 json.dump(out, open("achieved.json", "w"), indent=1)
 json.dump(hist, open("attempts_compact.json", "w"), separators=(",", ":"))
-print(best["attempt"])
 PY
 chosen=$("$PY" -c "import json;print(json.load(open('achieved.json'))['achieved']['chosen_attempt'])")
-cp "u_gt_$chosen.nii.gz" u_gt.nii.gz; cp "detj_$chosen.nii.gz" detj.nii.gz
+cp "u_gt_$chosen.nii.gz" u_gt.nii.gz; cp "detj_$chosen.nii.gz" detj.nii.gz; cp "u_full_$chosen.nii.gz" u_full.nii.gz
 
 # 7. The record (atomic).
 T reg-record --quiet --case "$case_name" --sdf-p sdf_p.nii.gz --df-i df_i.nii.gz --u-gt u_gt.nii.gz --mask-p mask_p.nii.gz \
