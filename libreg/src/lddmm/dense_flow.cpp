@@ -41,29 +41,38 @@ GeodesicStates geodesic_states(const LddmmGeodesic& g) {
 
 using VelocityAt = std::function<void(int state, const FlatPoints& x, FlatPoints& v)>;
 
-// RK4 through the states; x is updated in place.
+// RK4 through the states; x is updated in place. Three work arrays (stage velocity k,
+// stage point y, the weighted sum acc = k1 + 2k2 + 2k3 + k4) instead of five.
 void integrate(FlatPoints& x, int steps, FlowDirection dir, const VelocityAt& velocity, Progress* progress) {
   const double h = 1.0 / steps;
   const double sign = dir == FlowDirection::Forward ? 1.0 : -1.0;
   const long n = static_cast<long>(x.size());
-  FlatPoints k1, k2, k3, k4, y(x.size());
-  auto stage = [&](const FlatPoints& k, double a) {
-#pragma omp parallel for schedule(static) if (n > 20000)
-    for (long i = 0; i < n; ++i) y[i] = x[i] + a * sign * k[i];
-  };
+  FlatPoints k(x.size()), y(x.size()), acc(x.size());
   for (int s = 0; s < steps; ++s) {
     const int nstep = dir == FlowDirection::Forward ? s : steps - 1 - s;
     const int first = dir == FlowDirection::Forward ? 2 * nstep : 2 * nstep + 2;
     const int last = dir == FlowDirection::Forward ? 2 * nstep + 2 : 2 * nstep;
-    velocity(first, x, k1);
-    stage(k1, 0.5 * h);
-    velocity(2 * nstep + 1, y, k2);
-    stage(k2, 0.5 * h);
-    velocity(2 * nstep + 1, y, k3);
-    stage(k3, h);
-    velocity(last, y, k4);
+    velocity(first, x, k);
 #pragma omp parallel for schedule(static) if (n > 20000)
-    for (long i = 0; i < n; ++i) x[i] += sign * h / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+    for (long i = 0; i < n; ++i) {
+      acc[i] = k[i];
+      y[i] = x[i] + 0.5 * h * sign * k[i];
+    }
+    velocity(2 * nstep + 1, y, k);
+#pragma omp parallel for schedule(static) if (n > 20000)
+    for (long i = 0; i < n; ++i) {
+      acc[i] += 2 * k[i];
+      y[i] = x[i] + 0.5 * h * sign * k[i];
+    }
+    velocity(2 * nstep + 1, y, k);
+#pragma omp parallel for schedule(static) if (n > 20000)
+    for (long i = 0; i < n; ++i) {
+      acc[i] += 2 * k[i];
+      y[i] = x[i] + h * sign * k[i];
+    }
+    velocity(last, y, k);
+#pragma omp parallel for schedule(static) if (n > 20000)
+    for (long i = 0; i < n; ++i) x[i] += sign * h / 6.0 * (acc[i] + k[i]);
     if (progress) progress->update(static_cast<double>(s + 1) / steps, "lddmm dense flow");
   }
 }
@@ -119,7 +128,7 @@ class FftVelocity {
           }
           kernel_hat_[q] = value;
         }
-    for (auto& v : field_) v.assign(total_, 0.0);
+    field_.assign(3 * total_, 0.0);
   }
   ~FftVelocity() {
     fftw_destroy_plan(forward_);
@@ -152,26 +161,40 @@ class FftVelocity {
         s[q][1] *= kernel_hat_[q];
       }
       fftw_execute(backward_);
-      std::copy(r, r + total_, field_[comp].begin());
+      for (std::size_t q = 0; q < total_; ++q) field_[3 * q + static_cast<std::size_t>(comp)] = r[q];
     }
   }
   void sample(const FlatPoints& x, FlatPoints& v) const {
     const long n = static_cast<long>(x.size() / 3);
-    v.assign(x.size(), 0.0);
+    if (v.size() != x.size()) v.resize(x.size());   // every entry is written below
+    const double* field = field_.data();
+    const std::size_t sx = 3, sy = 3 * static_cast<std::size_t>(n_[0]), sz = sy * static_cast<std::size_t>(n_[1]);
 #pragma omp parallel for schedule(static) if (n > 20000)
     for (long a = 0; a < n; ++a) {
       int i0[3];
       double f[3];
-      if (!locate(&x[3 * a], i0, f)) continue;
-      double acc[3] = {0, 0, 0};
+      double* out = &v[3 * a];
+      if (!locate(&x[3 * a], i0, f)) {
+        out[0] = out[1] = out[2] = 0;
+        continue;
+      }
+      const double* b = field + 3 * index(i0[0], i0[1], i0[2]);
+      const double wx[2] = {1 - f[0], f[0]}, wy[2] = {1 - f[1], f[1]}, wz[2] = {1 - f[2], f[2]};
+      double acc0 = 0, acc1 = 0, acc2 = 0;
       for (int dz = 0; dz < 2; ++dz)
-        for (int dy = 0; dy < 2; ++dy)
+        for (int dy = 0; dy < 2; ++dy) {
+          const double wyz = wy[dy] * wz[dz];
+          const double* r = b + dz * sz + dy * sy;
           for (int dx = 0; dx < 2; ++dx) {
-            const double w = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
-            const std::size_t q = index(i0[0] + dx, i0[1] + dy, i0[2] + dz);
-            for (int c = 0; c < 3; ++c) acc[c] += w * field_[c][q];
+            const double w = wx[dx] * wyz;
+            acc0 += w * r[dx * sx];
+            acc1 += w * r[dx * sx + 1];
+            acc2 += w * r[dx * sx + 2];
           }
-      for (int c = 0; c < 3; ++c) v[3 * a + c] = acc[c];
+        }
+      out[0] = acc0;
+      out[1] = acc1;
+      out[2] = acc2;
     }
   }
   std::size_t points() const { return total_; }
@@ -185,7 +208,7 @@ class FftVelocity {
   std::unique_ptr<fftw_complex, FftwFree> spec_;
   fftw_plan forward_ = nullptr, backward_ = nullptr;
   std::vector<double> kernel_hat_;
-  std::array<std::vector<double>, 3> field_;
+  std::vector<double> field_;   // interleaved (v_x, v_y, v_z) per grid point
 
   std::size_t index(int x, int y, int z) const {
     return static_cast<std::size_t>(x) + static_cast<std::size_t>(n_[0]) * (y + static_cast<std::size_t>(n_[1]) * z);

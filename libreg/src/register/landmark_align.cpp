@@ -6,6 +6,7 @@
 
 #include "reg/core/error.hpp"
 #include "reg/core/timer.hpp"
+#include "reg/core/umeyama.hpp"
 
 namespace reg {
 
@@ -50,13 +51,8 @@ LandmarkAlignResult align_landmarks(const std::vector<Eigen::Vector3d>& fixed, c
   if (model == LandmarkModel::Affine) {
     A = Smf * Sff.inverse();
   } else {
-    Eigen::JacobiSVD<Eigen::Matrix3d> svd(Smf, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Eigen::Matrix3d S = Eigen::Matrix3d::Identity();
-    if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) S(2, 2) = -1;
-    const Eigen::Matrix3d R = svd.matrixU() * S * svd.matrixV().transpose();
-    double c = 1;
-    if (model == LandmarkModel::Similarity) c = (svd.singularValues().asDiagonal() * S).trace() / Sff.trace();
-    A = c * R;
+    const UmeyamaFit fit = umeyama(fixed, moving, model == LandmarkModel::Similarity);   // reg/core/umeyama.hpp
+    A = fit.scale * fit.rotation;
   }
   Eigen::Matrix4d M = Eigen::Matrix4d::Identity();
   M.topLeftCorner<3, 3>() = A;

@@ -2,8 +2,8 @@
 // Least-squares rigid or similarity alignment of matched landmarks (Umeyama 1991):
 // finds R (rotation, det +1), s (scale, 1 unless allowed) and t minimising
 // Σ_i w_i |s R a_i + t − b_i|². Points in mm; the result maps a-space into b-space.
-// (Named distinctly from the FFD issue's Umeyama in reg/register/ so both can coexist
-// until the lead deduplicates them.)
+// The fit itself is reg::umeyama (reg/core/umeyama.hpp), shared with
+// reg/register/landmark_align; this wrapper adds weights' RMS and the degeneracy flag.
 #include <Eigen/Core>
 #include <vector>
 
