@@ -13,7 +13,8 @@ int main(int argc, char** argv) {
   regtool::Tool tool(
       "reg-nicp",
       "Optimal-step non-rigid ICP (Amberg, Romdhani & Vetter 2007): per-vertex affine maps of the source "
-      "surface, a decreasing stiffness schedule, optional landmark term, correspondences rejected by "
+      "surface (above --max-full-vertices: affines on ~--nodes embedded deformation nodes blended at each "
+      "vertex, Sumner 2007), a decreasing stiffness schedule, optional landmark term, correspondences rejected by "
       "distance, normal angle and target boundary (holes). Output: the source surface deformed onto the "
       "target (same topology) and, optionally, dense point correspondences as two landmark CSVs whose "
       "rows match by name (v<index>): the reference positions (default: the source vertices) and their "
@@ -26,7 +27,8 @@ int main(int argc, char** argv) {
   double max_distance = defaults.max_distance_mm, max_angle = defaults.max_normal_angle_deg,
          landmark_weight = defaults.landmark_weight, tolerance = defaults.tolerance_mm;
   bool keep_boundary = false, project = false;
-  int every = 1, inner = defaults.max_inner_iterations;
+  int every = 1, inner = defaults.max_inner_iterations, nodes = defaults.target_nodes;
+  long max_full = defaults.max_full_vertices;
   tool.app.add_option("--source", source, "Source surface (moves)")->required();
   tool.app.add_option("--target", target, "Target surface")->required();
   tool.app.add_option("-o,--output", output, "Deformed source surface")->required();
@@ -38,6 +40,10 @@ int main(int argc, char** argv) {
   tool.app.add_option("--landmark-weight", landmark_weight, "beta, landmark weight")->capture_default_str();
   tool.app.add_option("--max-distance", max_distance, "Reject correspondences farther than this (mm; 0: off)")->capture_default_str();
   tool.app.add_option("--max-angle", max_angle, "Reject correspondences whose normals differ more (degrees)")->capture_default_str();
+  tool.app.add_option("--max-full-vertices", max_full,
+                      "Per-vertex affines up to this many source vertices; above it, embedded deformation nodes (0: always per-vertex)")
+      ->capture_default_str();
+  tool.app.add_option("--nodes", nodes, "Embedded mode: about this many deformation nodes")->capture_default_str();
   tool.app.add_flag("--keep-boundary", keep_boundary, "Do not reject closest points on the target's boundary");
   tool.app.add_option("--reference-surface", ref_path, "Same-topology surface whose vertices are written as source points");
   tool.app.add_option("--output-source-points", out_p, "Source (reference) positions of the correspondences, CSV");
@@ -71,6 +77,10 @@ int main(int argc, char** argv) {
     P.max_distance_mm = max_distance;
     P.max_normal_angle_deg = max_angle;
     P.reject_target_boundary = !keep_boundary;
+    if (max_full < 0) reg::fail("--max-full-vertices must be >= 0");
+    if (nodes < 5) reg::fail("--nodes must be >= 5");
+    P.max_full_vertices = max_full;
+    P.target_nodes = nodes;
     const reg::NicpResult r = reg::nonrigid_icp(src, dst, lms, P, tool.progress());
     reg::write_triangle_mesh(output, r.deformed);
     if (!out_p.empty()) {

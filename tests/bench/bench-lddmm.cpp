@@ -47,7 +47,7 @@ int main(int argc, char** argv) {
   // σ_D = √2 σ, anchors.md); 1 = this library's default.
   const double spacing_sigma = argc > 3 ? std::atof(argv[3]) : std::sqrt(2.0);
   const int max_evaluations = argc > 4 ? std::atoi(argv[4]) : 30;
-  const std::string integrator = argc > 5 ? argv[5] : "rk4";   // rk4 | ralston | euler
+  const std::string integrator = argc > 5 ? argv[5] : "ralston";   // rk4 | ralston | euler
   std::printf("bench-lddmm: %d threads (machine shared with other jobs: wall figures are noisy, CPU figures less so; "
               "medians of %d)\n", omp_get_max_threads(), repeats);
   std::mt19937 rng(11);

@@ -8,6 +8,8 @@
 
 #include "reg/core/error.hpp"
 #include "reg/core/progress.hpp"
+#include "reg/core/umeyama.hpp"
+#include "reg/register/landmark_align.hpp"
 #include "reg/surface/breast_axes.hpp"
 #include "reg/surface/laplacian_deformation.hpp"
 #include "reg/surface/mesh_ops.hpp"
@@ -102,6 +104,22 @@ TEST(LandmarkAlignment, RecoversRigidAndSimilarity) {
   EXPECT_LT(c.rms_mm, 1e-12);
   EXPECT_TRUE(reg::surface_landmark_alignment({{1, 1, 1}}, {{2, 2, 2}}).transform.matrix().allFinite());
   EXPECT_THROW(reg::surface_landmark_alignment({{0, 0, 0}}, {}), reg::Error);
+}
+
+TEST(LandmarkAlignment, OneUmeyamaBehindBothApis) {
+  // surface_landmark_alignment and register's align_landmarks share reg::umeyama: on noisy
+  // pairs they give the same similarity to rounding.
+  const Eigen::Matrix3d R = rotation(-0.2, 0.4, 0.7);
+  std::vector<Eigen::Vector3d> a{{0, 0, 0}, {30, 2, 1}, {-4, 25, 3}, {2, -3, 40}, {12, 14, -9}, {-20, -5, 7}}, b;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    b.push_back(1.2 * R * a[i] + Eigen::Vector3d(3, 1, -2) + 0.3 * Eigen::Vector3d(std::sin(3.0 * i), std::cos(5.0 * i), std::sin(7.0 * i)));
+  const auto s = reg::surface_landmark_alignment(a, b, true);
+  const auto r = reg::align_landmarks(a, b, reg::LandmarkModel::Similarity);
+  const auto u = reg::umeyama(a, b, true);
+  EXPECT_LT((s.transform.matrix() - r.transform.matrix()).norm(), 1e-12);
+  EXPECT_LT((s.rotation - u.rotation).norm(), 1e-15);
+  EXPECT_GT(s.rms_mm, 0.05);   // noisy: not an exact fit
+  EXPECT_NEAR(s.rms_mm, r.rms_mm, 1e-12);
 }
 
 TEST(LaplacianDeformation, RigidMotionOfAllConstraintsIsRigidEverywhere) {
@@ -268,6 +286,29 @@ TEST(NonrigidIcpExtremes, TargetWithHolesAndBadInput) {
   reg::NicpParams bad;
   bad.stiffness = {0.0};
   EXPECT_THROW(reg::nonrigid_icp(src, dst, {}, bad, reg::null_progress()), reg::Error);
+  // The same hole with embedded deformation nodes (the large-mesh mode).
+  reg::NicpParams emb;
+  emb.max_full_vertices = 300;
+  emb.target_nodes = 150;
+  const auto re = reg::nonrigid_icp(src, dst, {{0, warp(src.vertices[0])}}, emb, reg::null_progress());
+  EXPECT_EQ(re.report.details["mode"], "embedded-nodes");
+  EXPECT_LT(re.mean_distance_mm, 0.5);
+  EXPECT_LT(re.valid_fraction, 1.0);
+}
+
+TEST(NonrigidIcpExtremes, DegenerateTrianglesInSourceAndTarget) {
+  // A zero-area sliver (a vertex duplicated onto an edge's midpoint) in both surfaces: the
+  // closest points, normals and solve stay finite and the fit is unharmed.
+  auto src = reg::make_hemisphere(2, 50.0);
+  const auto& f0 = src.faces.front();
+  const Eigen::Vector3d mid = 0.5 * (src.vertices[static_cast<std::size_t>(f0[0])] + src.vertices[static_cast<std::size_t>(f0[1])]);
+  src.vertices.push_back(mid);
+  src.faces.push_back(Eigen::Vector3i(f0[0], f0[1], static_cast<int>(src.vertices.size() - 1)));
+  auto dst = src;
+  for (auto& v : dst.vertices) v = warp(v);
+  const auto r = reg::nonrigid_icp(src, dst, {{0, warp(src.vertices[0])}}, {}, reg::null_progress());
+  for (const auto& v : r.deformed.vertices) ASSERT_TRUE(v.allFinite());
+  EXPECT_LT(r.mean_distance_mm, 0.5);
 }
 
 TEST(BreastAxes, QuarterGreatCirclesOnADome) {

@@ -54,7 +54,7 @@ double hamiltonian(const GaussianKernel& k, const FlatPoints& q, const FlatPoint
   // Reduction over i in a fixed order per thread block is not thread-count independent;
   // accumulate per row and sum serially instead.
   std::vector<double> row(static_cast<std::size_t>(m), 0.0);
-#pragma omp parallel if (m * m > 20000)
+#pragma omp parallel if (m * m > 400000)
   {
     RowBuffers b(m, 0);
 #pragma omp for schedule(static)
@@ -78,7 +78,7 @@ void hamiltonian_rhs(const GaussianKernel& k, const FlatPoints& q, const FlatPoi
   const long m = static_cast<long>(q.size() / 3);
   dq.assign(q.size(), 0.0);
   dp.assign(q.size(), 0.0);
-#pragma omp parallel if (m * m > 20000)
+#pragma omp parallel if (m * m > 400000)
   {
     RowBuffers b(m, 1);
 #pragma omp for schedule(static)
@@ -117,7 +117,7 @@ void hamiltonian_hessian_vector(const GaussianKernel& k, const FlatPoints& q, co
   const long m = static_cast<long>(q.size() / 3);
   hq.assign(q.size(), 0.0);
   hp.assign(q.size(), 0.0);
-#pragma omp parallel if (m * m > 20000)
+#pragma omp parallel if (m * m > 400000)
   {
     RowBuffers b(m, 2);
 #pragma omp for schedule(static)
@@ -167,7 +167,7 @@ void kernel_velocity(const GaussianKernel& k, const FlatPoints& c, const FlatPoi
   const long m = static_cast<long>(c.size() / 3), n = static_cast<long>(x.size() / 3);
   v.assign(x.size(), 0.0);
   const Soa ps(p);
-#pragma omp parallel if (n * m > 20000)
+#pragma omp parallel if (n * m > 400000)
   {
     RowBuffers b(m, 0);
 #pragma omp for schedule(static)
@@ -209,7 +209,7 @@ void kernel_velocity_adjoint(const GaussianKernel& k, const FlatPoints& c, const
       wa_pack[static_cast<std::size_t>(3 * r + d)] = w[static_cast<std::size_t>(3 * active[static_cast<std::size_t>(r)] + d)];
     }
   const Soa ps(p), cs(c), xs(xa_pack), ws(wa_pack);
-#pragma omp parallel if (na * m > 20000)
+#pragma omp parallel if (na * m > 400000)
   {
     RowBuffers b(std::max(m, na), 1);
 #pragma omp for schedule(static)
