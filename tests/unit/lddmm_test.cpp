@@ -1,6 +1,7 @@
 // Landmark LDDMM: kernel, Hamiltonian derivatives, shooting, adjoint gradient, optimiser,
 // dense flow, and the extremes (coincident/collinear landmarks, one landmark, kernel widths).
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <cmath>
 #include <random>
@@ -8,6 +9,7 @@
 #include "reg/core/error.hpp"
 #include "reg/core/progress.hpp"
 #include "reg/lddmm/dense_flow.hpp"
+#include "reg/lddmm/hamiltonian.hpp"
 #include "reg/lddmm/landmark_lddmm.hpp"
 #include "reg/transform/jacobian.hpp"
 
@@ -331,6 +333,50 @@ TEST(LandmarkLddmm, ControlGridModeMatchesManyLandmarks) {
   const auto r = reg::LandmarkLddmm(P).run(src, dst, {}, reg::null_progress());
   EXPECT_EQ(r.report.details["control_mode"], "grid");
   EXPECT_LT(r.report.residual, 0.3) << r.report.to_json().dump();
+}
+
+}  // namespace
+
+namespace {
+
+// Kernel sums above the parallel threshold (n·m > 4e5) with 1 and 2 threads, against a
+// direct scalar evaluation with std::exp (the vectorised exponential is ≤ 4 ulp).
+TEST(LddmmKernelSums, ThreadCountIndependentAndMatchDirectSums) {
+  const reg::GaussianKernel k({{8.0, 1.0}, {25.0, 0.5}});
+  const int m = 300, n = 2000;
+  const FlatPoints c = random_points(m, 40, 3), p = random_points(m, 2, 4), x = random_points(n, 45, 5),
+                   w = random_points(n, 1, 6);
+  const int threads = omp_get_max_threads();
+  FlatPoints v[2], dq[2], dp[2], gc[2], gp[2], gx[2];
+  for (int t = 0; t < 2; ++t) {
+    omp_set_num_threads(t + 1);
+    reg::kernel_velocity(k, c, p, x, v[t]);
+    reg::hamiltonian_rhs(k, c, p, dq[t], dp[t]);
+    gc[t].assign(c.size(), 0.0);
+    gp[t].assign(c.size(), 0.0);
+    gx[t].assign(x.size(), 0.0);
+    reg::kernel_velocity_adjoint(k, c, p, x, w, gc[t], gp[t], gx[t]);
+  }
+  omp_set_num_threads(threads);
+  EXPECT_EQ(v[0], v[1]);
+  EXPECT_EQ(dq[0], dq[1]);
+  EXPECT_EQ(dp[0], dp[1]);
+  EXPECT_EQ(gc[0], gc[1]);
+  EXPECT_EQ(gp[0], gp[1]);
+  EXPECT_EQ(gx[0], gx[1]);
+  double worst = 0, scale = 0;
+  for (int a = 0; a < n; a += 37)
+    for (int d = 0; d < 3; ++d) {
+      double s = 0;
+      for (int j = 0; j < m; ++j) {
+        double r2 = 0;
+        for (int e = 0; e < 3; ++e) r2 += std::pow(x[3 * a + e] - c[3 * j + e], 2);
+        s += (std::exp(-r2 / (2 * 64.0)) + 0.5 * std::exp(-r2 / (2 * 625.0))) * p[3 * j + d];
+      }
+      worst = std::max(worst, std::abs(s - v[0][3 * a + d]));
+      scale = std::max(scale, std::abs(s));
+    }
+  EXPECT_LT(worst, 1e-12 * scale);
 }
 
 }  // namespace

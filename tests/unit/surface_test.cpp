@@ -1,6 +1,7 @@
 // Surface correspondence: mesh operations, landmark alignment, Laplacian deformation and
 // non-rigid ICP on synthetic surfaces (icosphere, hemisphere), with the extremes.
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <Eigen/Geometry>
 #include <cmath>
@@ -262,6 +263,14 @@ TEST(NonrigidIcp, EmbeddedNodesMatchPerVertexAndReproduceAnAffine) {
   double worst = 0;
   for (std::size_t i = 0; i < src.vertices.size(); ++i) worst = std::max(worst, (ra.deformed.vertices[i] - dst2.vertices[i]).norm());
   EXPECT_LT(worst, 0.05) << "affine target, max vertex error";
+  // Results do not depend on the OpenMP thread count.
+  const int threads = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const auto r1 = reg::nonrigid_icp(src, dst, lms, emb, reg::null_progress());
+  omp_set_num_threads(2);
+  const auto r2 = reg::nonrigid_icp(src, dst, lms, emb, reg::null_progress());
+  omp_set_num_threads(threads);
+  for (std::size_t i = 0; i < src.vertices.size(); ++i) ASSERT_EQ(r1.deformed.vertices[i], r2.deformed.vertices[i]) << i;
 }
 
 TEST(NonrigidIcpExtremes, TargetWithHolesAndBadInput) {
