@@ -12,7 +12,9 @@
 #   5. tables (θ* vs θ_true, landmark distances, T/T_m/T_r), verification, figures, VTU, summary.md
 # Usage: mri2mri.sh [--preset ci|demo|full] [--no-extra] [--volunteers "v1 v2"] [--cell-size MM]
 #                   [--ffd "REG-FFD ARGS"] [--max-evaluations N] [--shape-evaluations N] [--tag NAME]
-#                   [--no-figures] OUT_DIR
+#                   [--stage2-step FRACTION] [--reuse-stage1] [--no-figures] OUT_DIR
+# --stage2-step: BOBYQA's first step in stage 2, as a fraction of the log θ range (default 0.05);
+# --reuse-stage1: keep a finished stage 1 (TAG/fit-shape) and redo stage 2 only.
 # A volunteer's phantom and truth (OUT/vN/phantom, truth, acquired_*) are reused when they were
 # made with the same settings, so runs that only change the model (--cell-size, --ffd, --tag) share
 # them; the model's outputs go to OUT/vN/TAG (default TAG: model). The tools must be on PATH
@@ -21,7 +23,7 @@
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 PY="${REGFEM_PYTHON:-/usr/bin/python3}"
-preset=demo; extra=1; volunteers="v1 v2"; cell=""; ffd=""; maxeval=""; shape_eval=""; tag=model; figures=1
+preset=demo; extra=1; volunteers="v1 v2"; cell=""; ffd=""; maxeval=""; shape_eval=""; stage2_step=0.05; reuse_stage1=0; tag=model; figures=1
 while [[ $# -gt 1 ]]; do
   case "$1" in
     --preset) preset="$2"; shift 2 ;;
@@ -31,6 +33,8 @@ while [[ $# -gt 1 ]]; do
     --ffd) ffd="$2"; shift 2 ;;
     --max-evaluations) maxeval="$2"; shift 2 ;;
     --shape-evaluations) shape_eval="$2"; shift 2 ;;
+    --stage2-step) stage2_step="$2"; shift 2 ;;
+    --reuse-stage1) reuse_stage1=1; shift ;;
     --tag) tag="$2"; shift 2 ;;
     --no-figures) figures=0; shift ;;
     *) echo "mri2mri.sh: unknown option $1" >&2; exit 2 ;;
@@ -132,20 +136,25 @@ for v in $volunteers; do
   echo "VOLUNTEER_DIR=\"$W\"" >> "$M/ffd.env"
   echo "AFFINE_ARGS=\"$AFFINE_ARGS\"" >> "$M/ffd.env"
 
-  rm -rf "$M/fit" "$M/fit-shape"; mkdir -p "$M/fit" "$M/fit-shape"
   start=$(date +%s.%N)
+  if [[ $reuse_stage1 -eq 1 && -s "$M/fit-shape/best.txt" ]]; then
+    log "$v/$tag: reusing stage 1 ($(tr '\n' ' ' < "$M/fit-shape/best.txt"))"
+    rm -rf "$M/fit"; mkdir -p "$M/fit"
+  else
+  rm -rf "$M/fit" "$M/fit-shape"; mkdir -p "$M/fit" "$M/fit-shape"
   # Stage 1: the image-shape misfit (FE + FE-warp only, no registration) from the box's centre.
   log "$v/$tag: stage 1, shape misfit (at most $SHAPE_EVAL evaluations)"
   MRI2MRI_REGISTER=0 reg-optimise --quiet --param "theta_breast=$THETA_BOX:log" --param "theta_muscle=$THETA_BOX:log" \
     --evaluate "$here/mri2mri-eval.sh $M {theta_breast} {theta_muscle} {dir} {report}" --objective shape_mse \
     --work-dir "$M/fit-shape" --table "$M/fit-shape/evaluations.md" --report "$M/fit-shape/report.json" \
     --max-evaluations "$SHAPE_EVAL" --xtol-rel 0.002 > "$M/fit-shape/best.txt"
+  fi
   tb0=$(sed -n 's/^theta_breast=//p' "$M/fit-shape/best.txt"); tm0=$(sed -n 's/^theta_muscle=//p' "$M/fit-shape/best.txt")
   # Stage 2: Φ_MSE (seed 000 §2.4) from the stage-1 point, with a small first step.
   log "$v/$tag: stage 2, Φ_MSE from ($tb0, $tm0) Pa (at most $MAXEVAL evaluations, FFD: $FFD_ARGS)"
   reg-optimise --quiet --param "theta_breast=${THETA_BOX%:*}:$tb0:log" --param "theta_muscle=${THETA_BOX%:*}:$tm0:log" \
     --evaluate "$here/mri2mri-eval.sh $M {theta_breast} {theta_muscle} {dir} {report}" --objective phi_mse_mm2 \
-    --work-dir "$M/fit" --table "$M/fit/evaluations.md" --report "$M/fit/report.json" --initial-step 0.05 \
+    --work-dir "$M/fit" --table "$M/fit/evaluations.md" --report "$M/fit/report.json" --initial-step "$stage2_step" \
     --max-evaluations "$MAXEVAL" --xtol-rel 0.002 > "$M/fit/best.txt"
   end=$(date +%s.%N)
   tb_star=$(sed -n 's/^theta_breast=//p' "$M/fit/best.txt"); tm_star=$(sed -n 's/^theta_muscle=//p' "$M/fit/best.txt")
