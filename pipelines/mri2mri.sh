@@ -15,6 +15,8 @@
 #                   [--stage2-step FRACTION] [--reuse-stage1] [--no-figures] OUT_DIR
 # --stage2-step: BOBYQA's first step in stage 2, as a fraction of the log θ range (default 0.05);
 # --reuse-stage1: keep a finished stage 1 (TAG/fit-shape) and redo stage 2 only.
+# --finish: no further search: θ* is the best recorded evaluation of an interrupted run (stage 2,
+# else stage 1), whose evaluation folder becomes the final one when it holds a full evaluation.
 # A volunteer's phantom and truth (OUT/vN/phantom, truth, acquired_*) are reused when they were
 # made with the same settings, so runs that only change the model (--cell-size, --ffd, --tag) share
 # them; the model's outputs go to OUT/vN/TAG (default TAG: model). The tools must be on PATH
@@ -23,7 +25,7 @@
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 PY="${REGFEM_PYTHON:-/usr/bin/python3}"
-preset=demo; extra=1; volunteers="v1 v2"; cell=""; ffd=""; maxeval=""; shape_eval=""; stage2_step=0.05; reuse_stage1=0; tag=model; figures=1
+preset=demo; extra=1; volunteers="v1 v2"; cell=""; ffd=""; maxeval=""; shape_eval=""; stage2_step=0.05; reuse_stage1=0; finish=0; tag=model; figures=1
 while [[ $# -gt 1 ]]; do
   case "$1" in
     --preset) preset="$2"; shift 2 ;;
@@ -35,6 +37,7 @@ while [[ $# -gt 1 ]]; do
     --shape-evaluations) shape_eval="$2"; shift 2 ;;
     --stage2-step) stage2_step="$2"; shift 2 ;;
     --reuse-stage1) reuse_stage1=1; shift ;;
+    --finish) finish=1; shift ;;
     --tag) tag="$2"; shift 2 ;;
     --no-figures) figures=0; shift ;;
     *) echo "mri2mri.sh: unknown option $1" >&2; exit 2 ;;
@@ -136,6 +139,47 @@ for v in $volunteers; do
   echo "VOLUNTEER_DIR=\"$W\"" >> "$M/ffd.env"
   echo "AFFINE_ARGS=\"$AFFINE_ARGS\"" >> "$M/ffd.env"
 
+  if [[ $finish -eq 1 ]]; then
+    log "$v/$tag: finishing an interrupted search"
+    read -r tb_star tm_star best_dir < <("$PY" - "$M" <<'PY'
+import json, os, sys
+m = sys.argv[1]
+for stage in ("fit", "fit-shape"):
+    p = os.path.join(m, stage, "evaluations.json")
+    rows = [r for r in json.load(open(p)) if r.get("ok")] if os.path.exists(p) else []
+    if rows:
+        b = min(rows, key=lambda r: r["objective"])
+        full = stage == "fit" and os.path.exists(os.path.join(b["dir"], "Tr.nii.gz"))
+        print(b["theta"]["theta_breast"], b["theta"]["theta_muscle"], b["dir"] if full else "-")
+        break
+else:
+    sys.exit(m + ": no successful evaluation to finish from")
+PY
+)
+    "$PY" - "$M" <<'PY'
+import json, os, sys
+m = sys.argv[1]
+for stage in ("fit", "fit-shape"):
+    p = os.path.join(m, stage, "evaluations.json")
+    if not os.path.exists(p):
+        continue
+    rows = json.load(open(p))
+    ok = [r for r in rows if r.get("ok")]
+    lines = ["| # | theta_breast | theta_muscle | objective | status |", "|---|---|---|---|---|"]
+    for i, r in enumerate(rows):
+        lines.append(f"| {i} | {r['theta']['theta_breast']} | {r['theta']['theta_muscle']} | "
+                     f"{r.get('objective', '—')} | {'ok' if r.get('ok') else 'failed'} |")
+    lines.append("\nSearch interrupted (time budget); best recorded evaluation used.")
+    open(os.path.join(m, stage, "evaluations.md"), "w").write("\n".join(lines) + "\n")
+    best = min(ok, key=lambda r: r["objective"]) if ok else None
+    json.dump({"residual": best["objective"] if best else None, "iterations": len(rows),
+               "details": {"stop_reason": "interrupted (time budget)"}}, open(os.path.join(m, stage, "report.json"), "w"))
+PY
+    [[ -f "$M/fit/wall_seconds.txt" ]] || echo "interrupted" > "$M/fit/wall_seconds.txt"
+    F="$M/final"; rm -rf "$F"
+    if [[ "$best_dir" != "-" ]]; then cp -r "$best_dir" "$F"
+    else "$here/mri2mri-eval.sh" "$M" "$tb_star" "$tm_star" "$F" "$F/objective.json"; fi
+  else
   start=$(date +%s.%N)
   if [[ $reuse_stage1 -eq 1 && -s "$M/fit-shape/best.txt" ]]; then
     log "$v/$tag: reusing stage 1 ($(tr '\n' ' ' < "$M/fit-shape/best.txt"))"
@@ -160,8 +204,19 @@ for v in $volunteers; do
   tb_star=$(sed -n 's/^theta_breast=//p' "$M/fit/best.txt"); tm_star=$(sed -n 's/^theta_muscle=//p' "$M/fit/best.txt")
   awk -v a="$start" -v b="$end" 'BEGIN{printf "%.1f\n", b-a}' > "$M/fit/wall_seconds.txt"
 
-  log "$v/$tag: final evaluation at θ* = ($tb_star, $tm_star) Pa"
-  F="$M/final"; "$here/mri2mri-eval.sh" "$M" "$tb_star" "$tm_star" "$F" "$F/objective.json"
+  # The final evaluation is the search's evaluation at θ* (cached work): its folder is reused.
+  best_dir=$("$PY" -c 'import json, sys
+rows = [r for r in json.load(open(sys.argv[1])) if r.get("ok") and r["theta"]["theta_breast"] == sys.argv[2] and r["theta"]["theta_muscle"] == sys.argv[3]]
+print(rows[0]["dir"] if rows else "-")' "$M/fit/evaluations.json" "$tb_star" "$tm_star")
+  F="$M/final"; rm -rf "$F"
+  if [[ "$best_dir" != "-" && -f "$best_dir/Tr.nii.gz" ]]; then
+    log "$v/$tag: final evaluation at θ* = ($tb_star, $tm_star) Pa: reusing $best_dir"
+    cp -r "$best_dir" "$F"
+  else
+    log "$v/$tag: final evaluation at θ* = ($tb_star, $tm_star) Pa"
+    "$here/mri2mri-eval.sh" "$M" "$tb_star" "$tm_star" "$F" "$F/objective.json"
+  fi
+  fi
   reg-warp --quiet "$W/phantom/landmarks.csv" -t "$F/Tr.nii.gz" -t "$F/Tm.nii.gz" -o "$F/landmarks_T.csv"
   reg-warp --quiet "$W/phantom/landmarks.csv" -t "$F/Tm.nii.gz" -o "$F/landmarks_Tm.csv"
   reg-eval --quiet --landmarks-estimated "$F/landmarks_T.csv" --landmarks-true "$W/acquired_landmarks.csv" --report "$F/tre_T.json" > "$F/tre_T.txt"
@@ -180,28 +235,34 @@ for v in $volunteers; do
     --report "$F/total_error.json" > /dev/null
   reg-eval --quiet --field "$F/Tm.nii.gz" --reference-field "$T/Tm.nii.gz" --mask "$W/phantom/gland_mask.nii.gz" \
     --report "$F/model_error.json" > /dev/null
-  if [[ ! -f "$T/verify.json" ]]; then
-    # Registration verification (§2.3): recover the known extra deformation from noise-free images.
+  if [[ ! -f "$M/verify.json" ]]; then
+    # Registration verification (§2.3): apply a known deformation (a 4 mm cranial ramp shift, also
+    # with --no-extra) to the model-simulated supine at θ_true and recover it with this run's FFD.
     "$PY" "$here/label_mask.py" "$T/sim_labels.nii.gz" "$T/ffd_mask.nii.gz" 1 2 3 6
-    # shellcheck disable=SC2086
-    reg-ffd --quiet --fixed "$T/sim_supine.nii.gz" --moving "$T/acquired_clean.nii.gz" --fixed-mask "$T/ffd_mask.nii.gz" \
-      --output-field "$T/verify_Tr.nii.gz" $FFD_ARGS
     "$PY" "$here/label_mask.py" "$T/sim_labels.nii.gz" "$T/gland_mask.nii.gz" 2
-    reg-eval --quiet --field "$T/verify_Tr.nii.gz" --reference-field "$T/extra.nii.gz" --mask "$T/gland_mask.nii.gz" \
-      --report "$T/verify.json" > /dev/null
+    reg-synth --quiet --reference "$W/phantom/prone.nii.gz" --shift-direction 0 0 1 --amplitude 4 \
+      --ramp-direction 1 0 0 --start 20 --end 140 --output-field "$M/verify_known.nii.gz"
+    reg-invert --quiet "$M/verify_known.nii.gz" -o "$M/verify_known_inverse.nii.gz"
+    reg-warp --quiet "$T/sim_supine.nii.gz" -t "$M/verify_known_inverse.nii.gz" -r "$T/sim_supine.nii.gz" \
+      --interpolation cubic -o "$M/verify_moving.nii.gz"
+    # shellcheck disable=SC2086
+    reg-ffd --quiet --fixed "$T/sim_supine.nii.gz" --moving "$M/verify_moving.nii.gz" --fixed-mask "$T/ffd_mask.nii.gz" \
+      --output-field "$M/verify_Tr.nii.gz" $FFD_ARGS
+    reg-eval --quiet --field "$M/verify_Tr.nii.gz" --reference-field "$M/verify_known.nii.gz" --mask "$T/gland_mask.nii.gz" \
+      --report "$M/verify.json" > /dev/null
   fi
   if [[ $figures -eq 1 ]]; then
     at=$(awk -F, '$1=="tumour"{print $2, $3, $4}' "$W/acquired_landmarks.csv")
     # shellcheck disable=SC2086
     {
-      reg-snapshot --quiet "$F/sim_supine.nii.gz" -o "$F/fig_model_simulated.png" --plane axial --at $at --overlay-labels "$F/sim_labels.nii.gz" --title "$v: model-simulated supine, theta*"
-      reg-snapshot --quiet "$W/acquired_supine.nii.gz" -o "$F/fig_acquired.png" --plane axial --at $at --title "$v: acquired supine"
-      reg-snapshot --quiet "$F/sim_supine.nii.gz" -o "$F/fig_Tr_arrows.png" --plane axial --at $at --field "$F/Tr.nii.gz" --title "$v: T_r"
-      reg-snapshot --quiet "$F/sim_supine.nii.gz" -o "$F/fig_Tr_arrows_coronal.png" --plane coronal --at $at --field "$F/Tr.nii.gz" --title "$v: T_r (coronal)"
+      reg-snapshot --quiet "$F/sim_supine.nii.gz" -o "$F/fig_model_simulated.png" --pixel 0.75 --plane axial --at $at --overlay-labels "$F/sim_labels.nii.gz" --title "$v: model-simulated supine, theta*"
+      reg-snapshot --quiet "$W/acquired_supine.nii.gz" -o "$F/fig_acquired.png" --pixel 0.75 --plane axial --at $at --title "$v: acquired supine"
+      reg-snapshot --quiet "$F/sim_supine.nii.gz" -o "$F/fig_Tr_arrows.png" --pixel 0.75 --plane axial --at $at --field "$F/Tr.nii.gz" --title "$v: T_r"
+      reg-snapshot --quiet "$F/sim_supine.nii.gz" -o "$F/fig_Tr_arrows_coronal.png" --pixel 0.75 --plane coronal --at $at --field "$F/Tr.nii.gz" --title "$v: T_r (coronal)"
       reg-warp --quiet "$W/acquired_supine.nii.gz" -t "$F/Tr.nii.gz" -r "$F/sim_supine.nii.gz" -o "$F/acquired_registered.nii.gz"
-      reg-snapshot --quiet "$F/acquired_registered.nii.gz" -o "$F/fig_registration_simulated.png" --plane axial --at $at --title "$v: acquired pulled back through T_r"
-      reg-snapshot --quiet "$F/sim_supine.nii.gz" -o "$F/fig_difference_before.png" --plane axial --at $at --difference "$W/acquired_supine.nii.gz" --difference-range 400 --title "$v: difference before T_r"
-      reg-snapshot --quiet "$F/sim_supine.nii.gz" -o "$F/fig_difference_after.png" --plane axial --at $at --difference "$F/acquired_registered.nii.gz" --difference-range 400 --title "$v: difference after T_r"
+      reg-snapshot --quiet "$F/acquired_registered.nii.gz" -o "$F/fig_registration_simulated.png" --pixel 0.75 --plane axial --at $at --title "$v: acquired pulled back through T_r"
+      reg-snapshot --quiet "$F/sim_supine.nii.gz" -o "$F/fig_difference_before.png" --pixel 0.75 --plane axial --at $at --difference "$W/acquired_supine.nii.gz" --difference-range 400 --title "$v: difference before T_r"
+      reg-snapshot --quiet "$F/sim_supine.nii.gz" -o "$F/fig_difference_after.png" --pixel 0.75 --plane axial --at $at --difference "$F/acquired_registered.nii.gz" --difference-range 400 --title "$v: difference after T_r"
     }
     reg-warp --quiet "$W/phantom/skin.ply" -t "$F/Tm.nii.gz" -o "$F/supine_skin.ply"
     reg-sample-field --quiet --transform "$F/Tr.nii.gz" --mesh "$F/supine_skin.ply" -o "$F/supine_skin_Tr.vtu"

@@ -76,13 +76,13 @@ for v in volunteers:
     print(open(os.path.join(f, "table3_true.md")).read())
 
 print("## Registration verification and recovery (fibroglandular tissue)\n")
-print("| volunteer | verification: T_r vs known deformation, RMSE (mm) | T_r(θ*) vs extra deformation, mean (mm) | "
+print("| volunteer | verification: T_r vs a known 4 mm ramp, RMSE (mm) | T_r(θ*) vs extra deformation, mean (mm) | "
       "T vs true motion, mean (mm) | T_m(θ*) vs T_m(θ_true), mean (mm) |")
 print("|---|---|---|---|---|")
 for v in volunteers:
     w = os.path.join(out, v)
     f = os.path.join(w, tag, "final")
-    ver = field(load(os.path.join(w, "truth", "verify.json")))
+    ver = field(load(os.path.join(w, tag, "verify.json")))
     rec = field(load(os.path.join(f, "extra_recovery.json")))
     tot = field(load(os.path.join(f, "total_error.json")))
     mod = field(load(os.path.join(f, "model_error.json")))
