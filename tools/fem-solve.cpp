@@ -19,11 +19,14 @@ int main(int argc, char** argv) {
   std::string scene_path, element, method;
   tool.app.add_option("scene", scene_path, "Scene file (.json)")->required();
   tool.app.add_option("--element", element, "Override solver.element: tet4, tet4-locking-free, tet10");
-  tool.app.add_option("--method", method, "Override solver.method: bfgs, newton");
+  tool.app.add_option("--method", method, "Override solver.method: newton-krylov, bfgs, newton");
+  bool trace = false;
+  tool.app.add_flag("--trace", trace, "One progress line per nonlinear iteration (residual, step, CG, time)");
   return tool.run(argc, argv, [&] {
     fem::Scene scene = fem::read_scene(scene_path);
     if (!element.empty()) scene.element = fem::parse_element_type(element);
     if (!method.empty()) scene.solver.method = fem::parse_nonlinear_method(method);
+    scene.solver.trace = trace;
     for (const auto* p : {&scene.output_mesh, &scene.output_csv, &scene.output_report})
       if (!p->empty()) reg::require_writable(*p);
     const reg::TetMesh mesh = reg::read_tet_mesh(scene.mesh_file);

@@ -90,13 +90,15 @@ int main(int argc, char** argv) {
   CLI::App app("bench-fem: regfem vs CalculiX on a gravity-loaded half-ellipsoid (see the source header)");
   int n = 32, repeat = 1;
   bool run_ccx = false;
-  std::string work = "bench-fem-work", method = "bfgs", element = "tet4", ccx = "ccx";
+  std::string work = "bench-fem-work", method = "newton-krylov", element = "tet4", ccx = "ccx";
   double tol = 1e-6, step = 0.25, ratio = 0.9, cgal_size = 0;
   int updates = 20;
-  bool no_reform = false;
+  bool no_reform = false, p_elem = false;
+  double p_scale = 1.0;
+  int cg_refresh = 25;
   app.add_option("--n", n, "Hexes along x and y (n·n·n/2·6 tets; 32 → 98,304)");
   app.add_option("--repeat", repeat, "regfem runs (median time)");
-  app.add_option("--method", method, "bfgs or newton");
+  app.add_option("--method", method, "newton-krylov (default), bfgs or newton");
   app.add_option("--element", element, "tet4, tet4-locking-free, tet10");
   app.add_option("--tolerance", tol, "Relative residual tolerance");
   app.add_option("--cgal-size", cgal_size, "Mesh with CGAL (fem-mesh's mesh_half_ellipsoid) at this cell/facet size, mm (3.3: ~100k tets) instead of the structured map");
@@ -104,6 +106,9 @@ int main(int argc, char** argv) {
   app.add_option("--bfgs-updates", updates, "BFGS updates before a refactorisation");
   app.add_option("--reform-ratio", ratio, "BFGS: refactorise when the residual falls by less than this factor");
   app.add_flag("--reform-each-step", no_reform, "BFGS: a fresh factorisation at every load step");
+  app.add_flag("--element-preconditioner", p_elem, "newton-krylov, tet4-locking-free: element-pattern preconditioner");
+  app.add_option("--preconditioner-scale", p_scale, "Its volumetric scale");
+  app.add_option("--cg-refresh", cg_refresh, "newton-krylov: refactorise after this many CG iterations");
   app.add_flag("--ccx", run_ccx, "Also run CalculiX on the same mesh (minutes)");
   app.add_option("--ccx-binary", ccx, "CalculiX executable");
   app.add_option("--work", work, "Directory for the CalculiX deck and output");
@@ -138,6 +143,9 @@ int main(int argc, char** argv) {
     p.max_bfgs_updates = updates;
     p.reform_each_step = no_reform;
     p.bfgs_reform_ratio = ratio;
+    p.element_preconditioner = p_elem;
+    p.preconditioner_volumetric_scale = p_scale;
+    p.cg_refresh_iterations = cg_refresh;
     std::printf("mesh: %zu nodes, %zu tets (%s), %zu fixed base nodes, %d threads\n", m.node_count(), m.element_count(),
                 element.c_str(), base.size(), omp_get_max_threads());
     std::vector<double> times, cpu;
@@ -163,8 +171,9 @@ int main(int argc, char** argv) {
         d["factorisations"].get<int>(), d["factor_seconds"].get<double>(), d["analyse_seconds"].get<double>(),
         d["matrix_nonzeros"].get<std::size_t>(), d["factor_nonzeros"].get<double>());
     for (const auto& s : r.steps)
-      std::printf("  step λ=%.4f dλ=%.4f it=%d fact=%d res0=%.3g res=%.3g du=%.3g mm E=%.6g %s\n", s.lambda, s.dlambda,
-                  s.iterations, s.factorisations, s.residual0, s.residual, s.increment_mm, s.energy, s.note.c_str());
+      std::printf("  step λ=%.4f dλ=%.4f it=%d fact=%d cg=%d res0=%.3g res=%.3g du=%.3g mm %.2f s %s\n", s.lambda,
+                  s.dlambda, s.iterations, s.factorisations, s.cg_iterations, s.residual0, s.residual, s.increment_mm,
+                  s.seconds, s.note.c_str());
     if (run_ccx) {
       if (element != "tet4") reg::fail("--ccx compares the same element: use --element tet4");
       std::filesystem::create_directories(work);

@@ -66,9 +66,14 @@ TEST(FemScene, UnknownKeysAndWrongUnitsNameTheKey) {
   EXPECT_NE(e.find("loads[0].acceleration_g: wrong unit"), std::string::npos) << e;
 
   j = base_scene();
+  j["solver"]["linear_solver"] = "ilu";
+  e = error_of(j);
+  EXPECT_NE(e.find("solver.linear_solver: unknown key"), std::string::npos) << e;
+
+  j = base_scene();
   j["solver"]["preconditioner"] = "ilu";
   e = error_of(j);
-  EXPECT_NE(e.find("solver.preconditioner: unknown key"), std::string::npos) << e;
+  EXPECT_NE(e.find("solver.preconditioner: use \"tangent\" or \"element\""), std::string::npos) << e;
 
   j = base_scene();
   j["contact"] = json::object();

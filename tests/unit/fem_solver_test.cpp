@@ -299,3 +299,27 @@ TEST(FemSolver, NewtonAndBfgsAgree) {
       EXPECT_LE(s.iterations, 8);
     }
 }
+
+TEST(FemSolver, NewtonKrylovAgreesWithNewton) {
+  // Inexact Newton (PCG on the exact tangent, kept factor) reaches the same equilibrium as
+  // full Newton, with either preconditioner for the nodal-pressure tet.
+  for (auto element : {ElementType::Tet4, ElementType::Tet4LockingFree}) {
+    FeModel m = gravity_box(element, 240, 12000, 3);
+    SolverParams p;
+    p.residual_tolerance = 1e-10;
+    p.method = NonlinearMethod::Newton;
+    const SolveResult a = solve(m, p, reg::null_progress());
+    p.method = NonlinearMethod::NewtonKrylov;
+    const SolveResult b = solve(m, p, reg::null_progress());
+    p.element_preconditioner = true;
+    p.preconditioner_volumetric_scale = 0.2;
+    const SolveResult c = solve(m, p, reg::null_progress());
+    ASSERT_TRUE(a.converged && b.converged && c.converged);
+    const double scale = a.u.cwiseAbs().maxCoeff();
+    EXPECT_LT((a.u - b.u).cwiseAbs().maxCoeff(), 1e-6 * scale);
+    EXPECT_LT((a.u - c.u).cwiseAbs().maxCoeff(), 1e-6 * scale);
+    // The factor is kept: far fewer factorisations than Newton iterations.
+    EXPECT_LT(b.report.details["factorisations"].get<int>(), b.report.iterations);
+    EXPECT_GT(b.report.details["cg_iterations"].get<int>(), 0);
+  }
+}

@@ -301,7 +301,7 @@ Scene parse_scene(const json& j, const std::string& path) {
     check_keys(c, sv, "solver",
                {"element", "method", "initial_load_step", "min_load_step", "max_load_step", "max_iterations",
                 "target_iterations", "residual_tolerance", "line_search", "max_bfgs_updates", "reform_each_step",
-                "extrapolate", "max_steps"});
+                "extrapolate", "max_steps", "preconditioner", "preconditioner_volumetric_scale", "cg_refresh_iterations"});
     auto& p = s.solver;
     try {
       if (sv.contains("element")) s.element = parse_element_type(text(c, sv["element"], "solver.element"));
@@ -327,6 +327,16 @@ Scene parse_scene(const json& j, const std::string& path) {
       p.reform_each_step = boolean(c, sv["reform_each_step"], "solver.reform_each_step");
     if (sv.contains("extrapolate")) p.extrapolate = boolean(c, sv["extrapolate"], "solver.extrapolate");
     if (sv.contains("max_steps")) p.max_steps = integer(c, sv["max_steps"], "solver.max_steps");
+    if (sv.contains("preconditioner")) {
+      const std::string pc = text(c, sv["preconditioner"], "solver.preconditioner");
+      if (pc != "tangent" && pc != "element") c.fail("solver.preconditioner", "use \"tangent\" or \"element\"");
+      p.element_preconditioner = pc == "element";
+    }
+    if (sv.contains("preconditioner_volumetric_scale"))
+      p.preconditioner_volumetric_scale =
+          positive(c, sv["preconditioner_volumetric_scale"], "solver.preconditioner_volumetric_scale");
+    if (sv.contains("cg_refresh_iterations"))
+      p.cg_refresh_iterations = integer(c, sv["cg_refresh_iterations"], "solver.cg_refresh_iterations");
     if (p.max_iterations < 1 || p.target_iterations < 1 || p.max_bfgs_updates < 1 || p.max_steps < 1)
       c.fail("solver", "iteration and step counts must be at least 1");
   }

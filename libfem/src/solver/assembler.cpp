@@ -92,6 +92,36 @@ bool element_kernel(const Material& mat, int nq, const double* grad, const doubl
   return true;
 }
 
+// Node-level and dof-level patterns from per-node lists of rows a ≤ b (consumed).
+SparsePattern build_pattern(std::vector<std::vector<int>>& adjacency) {
+  SparsePattern P;
+  const int nn = static_cast<int>(adjacency.size());
+  P.dofs = 3 * nn;
+  P.node_ptr.assign(1, 0);
+  for (int b = 0; b < nn; ++b) {
+    auto& rows = adjacency[b];
+    rows.push_back(b);
+    std::sort(rows.begin(), rows.end());
+    rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
+    P.node_rows.insert(P.node_rows.end(), rows.begin(), rows.end());
+    P.node_ptr.push_back(static_cast<int>(P.node_rows.size()));
+    std::vector<int>().swap(rows);
+  }
+  P.colptr.assign(1, 0);
+  for (int b = 0; b < nn; ++b) {
+    const int m = P.node_ptr[b + 1] - P.node_ptr[b];
+    for (int j = 0; j < 3; ++j) {
+      for (int k = 0; k < m - 1; ++k) {
+        const int a = P.node_rows[P.node_ptr[b] + k];
+        for (int i = 0; i < 3; ++i) P.rowind.push_back(3 * a + i);
+      }
+      for (int i = 0; i <= j; ++i) P.rowind.push_back(3 * b + i);
+      P.colptr.push_back(static_cast<int>(P.rowind.size()));
+    }
+  }
+  return P;
+}
+
 }  // namespace
 
 Assembler::Assembler(const FeModel& model) : model_(model) {
@@ -139,7 +169,9 @@ Assembler::Assembler(const FeModel& model) : model_(model) {
     tmp.assign(model.connectivity.begin() + e * npe_, model.connectivity.begin() + (e + 1) * npe_);
     add_pairs(tmp);
   }
+  std::vector<std::vector<int>> adjacency1;
   if (anp_) {
+    adjacency1 = adjacency;
     std::vector<std::vector<std::pair<int, int>>> node_mats(nn);  // (material, pnode)
     element_pnode_.resize(ne * 4);
     for (std::size_t e = 0; e < ne; ++e) {
@@ -187,30 +219,9 @@ Assembler::Assembler(const FeModel& model) : model_(model) {
     }
   }
 
-  // Node-level and dof-level patterns.
-  pattern_.dofs = 3 * nn;
-  pattern_.node_ptr.assign(1, 0);
-  for (int b = 0; b < nn; ++b) {
-    auto& rows = adjacency[b];
-    rows.push_back(b);
-    std::sort(rows.begin(), rows.end());
-    rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
-    pattern_.node_rows.insert(pattern_.node_rows.end(), rows.begin(), rows.end());
-    pattern_.node_ptr.push_back(static_cast<int>(pattern_.node_rows.size()));
-    std::vector<int>().swap(rows);
-  }
-  pattern_.colptr.assign(1, 0);
-  for (int b = 0; b < nn; ++b) {
-    const int m = pattern_.node_ptr[b + 1] - pattern_.node_ptr[b];
-    for (int j = 0; j < 3; ++j) {
-      for (int k = 0; k < m - 1; ++k) {
-        const int a = pattern_.node_rows[pattern_.node_ptr[b] + k];
-        for (int i = 0; i < 3; ++i) pattern_.rowind.push_back(3 * a + i);
-      }
-      for (int i = 0; i <= j; ++i) pattern_.rowind.push_back(3 * b + i);
-      pattern_.colptr.push_back(static_cast<int>(pattern_.rowind.size()));
-    }
-  }
+  // Node-level and dof-level patterns: the full one and, with nodal pressure, the element one.
+  pattern_ = build_pattern(adjacency);
+  if (anp_) pattern1_ = build_pattern(adjacency1);
 
   // Element scatter map.
   for (int p = 0; p < npe_; ++p)
@@ -221,6 +232,7 @@ Assembler::Assembler(const FeModel& model) : model_(model) {
       int a = model.node_of(e, local_pairs_[k].first), b = model.node_of(e, local_pairs_[k].second);
       if (a > b) std::swap(a, b);
       pair_block_[e * local_pairs_.size() + k] = pattern_.block(a, b);
+      if (anp_) pair_block1_.push_back(pattern1_.block(a, b));
     }
 
   // Gather lists: each node's element corners, each column node's element pairs (the pair's
@@ -278,6 +290,17 @@ Assembler::Assembler(const FeModel& model) : model_(model) {
 
 Evaluation Assembler::evaluate(const Eigen::VectorXd& u, double lambda, Eigen::VectorXd* residual,
                                std::vector<double>* tangent) const {
+  return evaluate_impl(u, lambda, residual, tangent, false, 1.0);
+}
+
+Evaluation Assembler::preconditioner(const Eigen::VectorXd& u, std::vector<double>& tangent,
+                                     double volumetric_scale) const {
+  return evaluate_impl(u, 0.0, nullptr, &tangent, anp_, volumetric_scale);
+}
+
+Evaluation Assembler::evaluate_impl(const Eigen::VectorXd& u, double lambda, Eigen::VectorXd* residual,
+                                    std::vector<double>* tangent, bool element_volumetric,
+                                    double volumetric_scale) const {
   const reg::Timer timer;
   struct Count {
     Counters& c;
@@ -289,13 +312,24 @@ Evaluation Assembler::evaluate(const Eigen::VectorXd& u, double lambda, Eigen::V
   const std::size_t ne = model_.element_count();
   const bool want_K = tangent != nullptr;
   if (residual) residual->setZero(pattern_.dofs);
-  if (want_K) tangent->assign(pattern_.nonzeros(), 0.0);
+  // element_volumetric (preconditioner of the nodal-pressure tangent): plain tet4 with the
+  // bulk modulus scaled, element pattern.
+  const bool anp = anp_ && !element_volumetric;
+  const SparsePattern& P = element_volumetric ? pattern1_ : pattern_;
+  const std::vector<int>& pair_block = element_volumetric ? pair_block1_ : pair_block_;
+  std::vector<Material> scaled;
+  if (element_volumetric) {
+    scaled = model_.materials;
+    for (auto& m : scaled) m.bulk_modulus_pa *= volumetric_scale;
+  }
+  const std::vector<Material>& materials = element_volumetric ? scaled : model_.materials;
+  if (want_K) tangent->assign(P.nonzeros(), 0.0);
   if (want_K && ke_buf_.empty()) ke_buf_.resize(ne * local_pairs_.size() * 9);  // first tangent only
   const int nn = static_cast<int>(model_.node_count());
   const long nel = static_cast<long>(ne);
 
   // Averaged nodal pressure: element J, nodal J̄, U', U''.
-  if (anp_) {
+  if (anp) {
 #pragma omp parallel for schedule(static)
     for (long e = 0; e < nel; ++e) {
       const double* g = grad_.data() + e * 12;
@@ -335,7 +369,7 @@ Evaluation Assembler::evaluate(const Eigen::VectorXd& u, double lambda, Eigen::V
   const std::size_t npairs = local_pairs_.size();
 #pragma omp parallel for schedule(dynamic, 256)
   for (long e = 0; e < nel; ++e) {
-    const Material& mat = model_.materials[model_.element_material[e]];
+    const Material& mat = materials[model_.element_material[e]];
     double W = 0, minJ = 1;
     bool ok;
     auto store = [&](auto& f, auto& K, int npe) {
@@ -359,7 +393,7 @@ Evaluation Assembler::evaluate(const Eigen::VectorXd& u, double lambda, Eigen::V
       for (int a = 0; a < 4; ++a) ue[a] = u.segment<3>(3 * model_.node_of(e, a));
       Eigen::Matrix<double, 12, 1> f;
       Eigen::Matrix<double, 12, 12> K;
-      ok = element_kernel<4>(mat, 1, grad_.data() + e * 12, weight_.data() + e, ue, anp_, anp_ ? pbar_[e] : 0.0,
+      ok = element_kernel<4>(mat, 1, grad_.data() + e * 12, weight_.data() + e, ue, anp, anp ? pbar_[e] : 0.0,
                              want_K, W, f, K, minJ);
       if (ok) store(f, K, 4);
     } else {
@@ -388,8 +422,8 @@ Evaluation Assembler::evaluate(const Eigen::VectorXd& u, double lambda, Eigen::V
   }
 
   // ∂J̄_p/∂x over each patch (tangent of the nodal volumetric energy).
-  const int np = anp_ ? static_cast<int>(pnode_volume_.size()) : 0;
-  if (anp_ && want_K) {
+  const int np = anp ? static_cast<int>(pnode_volume_.size()) : 0;
+  if (anp && want_K) {
 #pragma omp parallel for schedule(dynamic, 64)
     for (int p = 0; p < np; ++p) {
       const int n0 = pnode_node_ptr_[p], m = pnode_node_ptr_[p + 1] - n0;
@@ -434,9 +468,9 @@ Evaluation Assembler::evaluate(const Eigen::VectorXd& u, double lambda, Eigen::V
         const int e = slot / static_cast<int>(npairs), pr = slot % static_cast<int>(npairs);
         const int a = std::min(model_.node_of(e, local_pairs_[pr].first), model_.node_of(e, local_pairs_[pr].second));
         const Eigen::Map<const Eigen::Matrix3d> blk(ke_buf_.data() + static_cast<std::size_t>(slot) * 9);
-        scatter_block(pattern_, values, a, b, pair_block_[slot], blk);
+        scatter_block(P, values, a, b, pair_block[slot], blk);
       }
-      if (!anp_) continue;
+      if (!anp) continue;
       const int r0 = pattern_.node_ptr[b], r1 = pattern_.node_ptr[b + 1];
       for (int k = node_pn_ptr_[b]; k < node_pn_ptr_[b + 1]; ++k) {
         const int p = node_pn_[k];
@@ -457,7 +491,7 @@ Evaluation Assembler::evaluate(const Eigen::VectorXd& u, double lambda, Eigen::V
     }
   }
 
-  if (anp_)
+  if (anp)
     for (int p = 0; p < np; ++p) ev.energy += pnode_volume_[p] * pU_[p];
   if (residual) {
     for (const auto& [dof, force] : model_.nodal_forces) (*residual)[dof] -= lambda * force;
@@ -473,15 +507,17 @@ Evaluation Assembler::evaluate(const Eigen::VectorXd& u, double lambda, Eigen::V
   return ev;
 }
 
-void Assembler::apply_constraints(std::vector<double>* tangent, Eigen::VectorXd* residual) const {
+void Assembler::apply_constraints(std::vector<double>* tangent, Eigen::VectorXd* residual,
+                                  const SparsePattern* pattern) const {
+  const SparsePattern& P = pattern ? *pattern : pattern_;
   if (residual)
-    for (int d = 0; d < pattern_.dofs; ++d)
+    for (int d = 0; d < P.dofs; ++d)
       if (constrained_[d]) (*residual)[d] = 0;
   if (!tangent) return;
   auto& K = *tangent;
-  for (int c = 0; c < pattern_.dofs; ++c) {
-    for (int k = pattern_.colptr[c]; k < pattern_.colptr[c + 1]; ++k) {
-      const int r = pattern_.rowind[k];
+  for (int c = 0; c < P.dofs; ++c) {
+    for (int k = P.colptr[c]; k < P.colptr[c + 1]; ++k) {
+      const int r = P.rowind[k];
       if (r == c) {
         if (constrained_[c] && !(K[k] > 0)) K[k] = 1.0;
       } else if (constrained_[c] || constrained_[r]) {

@@ -1,6 +1,7 @@
 #include "fem/solver/cholmod_solver.hpp"
 
 #include <cholmod.h>
+#include <dlfcn.h>
 
 #include <cmath>
 #include <cstring>
@@ -9,6 +10,41 @@
 #include "reg/core/timer.hpp"
 
 namespace fem {
+
+namespace {
+// OpenBLAS (the Debian BLAS alternative regfem installs) threads its BLAS-2 kernels too: in a
+// triangular solve that means a thread wake-up per supernode, which costs far more than it
+// gains (and burns system time on a loaded machine). Solves run its kernels on one thread;
+// factorisations keep its default. Looked up at run time: any other BLAS is left alone.
+struct BlasThreads {
+  using Set = void (*)(int);
+  using Get = int (*)();
+  Set set = reinterpret_cast<Set>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
+  Get get = reinterpret_cast<Get>(dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
+};
+const BlasThreads& blas_threads() {
+  static const BlasThreads b;
+  return b;
+}
+class SingleThreadBlas {
+ public:
+  SingleThreadBlas() {
+    const auto& b = blas_threads();
+    if (b.set && b.get) {
+      saved_ = b.get();
+      if (saved_ != 1) b.set(1);
+    }
+  }
+  ~SingleThreadBlas() {
+    if (saved_ > 1) blas_threads().set(saved_);
+  }
+  SingleThreadBlas(const SingleThreadBlas&) = delete;
+  SingleThreadBlas& operator=(const SingleThreadBlas&) = delete;
+
+ private:
+  int saved_ = 0;
+};
+}  // namespace
 
 struct CholmodSolver::Impl {
   cholmod_common common;
@@ -72,7 +108,11 @@ void CholmodSolver::solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) const {
   B.z = nullptr;
   B.xtype = CHOLMOD_REAL;
   B.dtype = CHOLMOD_DOUBLE;
-  cholmod_dense* X = cholmod_solve(CHOLMOD_A, impl_->L, &B, &impl_->common);
+  cholmod_dense* X = nullptr;
+  {
+    const SingleThreadBlas single;
+    X = cholmod_solve(CHOLMOD_A, impl_->L, &B, &impl_->common);
+  }
   if (!X) reg::fail("CHOLMOD solve failed (status " + std::to_string(impl_->common.status) + ")");
   x = Eigen::Map<const Eigen::VectorXd>(static_cast<const double*>(X->x), b.size());
   cholmod_free_dense(&X, &impl_->common);

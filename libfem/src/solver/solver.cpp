@@ -15,9 +15,17 @@ namespace fem {
 NonlinearMethod parse_nonlinear_method(const std::string& name) {
   if (name == "newton") return NonlinearMethod::Newton;
   if (name == "bfgs") return NonlinearMethod::Bfgs;
-  reg::fail("solver.method: unknown method \"" + name + "\" (use newton or bfgs)");
+  if (name == "newton-krylov") return NonlinearMethod::NewtonKrylov;
+  reg::fail("solver.method: unknown method \"" + name + "\" (use newton-krylov, newton or bfgs)");
 }
-std::string to_string(NonlinearMethod method) { return method == NonlinearMethod::Newton ? "newton" : "bfgs"; }
+std::string to_string(NonlinearMethod method) {
+  switch (method) {
+    case NonlinearMethod::Newton: return "newton";
+    case NonlinearMethod::Bfgs: return "bfgs";
+    case NonlinearMethod::NewtonKrylov: return "newton-krylov";
+  }
+  return "?";
+}
 
 nlohmann::json StepRecord::to_json() const {
   nlohmann::json j = {{"lambda", lambda},
@@ -31,7 +39,9 @@ nlohmann::json StepRecord::to_json() const {
                       {"energy", energy},
                       {"min_J", min_J},
                       {"seconds", seconds},
-                      {"shifted_tangents", shifted_tangents}};
+                      {"shifted_tangents", shifted_tangents},
+                      {"cg_iterations", cg_iterations},
+                      {"negative_curvature", negative_curvature}};
   if (!note.empty()) j["note"] = note;
   return j;
 }
@@ -85,6 +95,66 @@ struct Bfgs {
   }
 };
 
+// y = K x for the symmetric matrix stored as its upper triangle in P's compressed columns.
+// Serial, so the sums run in one fixed order whatever the thread count.
+void sym_matvec(const SparsePattern& P, const std::vector<double>& K, const Eigen::VectorXd& x, Eigen::VectorXd& y) {
+  y.setZero(P.dofs);
+  const int* cp = P.colptr.data();
+  const int* ri = P.rowind.data();
+  const double* v = K.data();
+  for (int c = 0; c < P.dofs; ++c) {
+    const double xc = x[c];
+    double yc = 0;
+    const int end = cp[c + 1] - 1;  // the diagonal closes each column
+    for (int k = cp[c]; k < end; ++k) {
+      const int r = ri[k];
+      y[r] += v[k] * xc;
+      yc += v[k] * x[r];
+    }
+    y[c] += yc + v[end] * xc;
+  }
+}
+
+struct CgResult {
+  int iterations = 0;
+  bool negative_curvature = false;
+};
+
+// Preconditioned CG on K x = b to ‖b − Kx‖ ≤ eta‖b‖, truncated at negative curvature
+// (Steihaug 1983): returns the last iterate, or the preconditioned steepest-descent direction
+// M⁻¹b when the first direction already has pᵀKp ≤ 0 — always a descent direction for
+// ½xᵀKx − bᵀx's gradient model when M is positive definite.
+CgResult pcg(const SparsePattern& P, const std::vector<double>& K, const CholmodSolver& M, const Eigen::VectorXd& b,
+             double eta, int max_iterations, Eigen::VectorXd& x) {
+  CgResult out;
+  const double bn = b.norm();
+  x.setZero(b.size());
+  if (!(bn > 0)) return out;
+  Eigen::VectorXd r = b, z, p, q;
+  M.solve(r, z);
+  p = z;
+  double rz = r.dot(z);
+  for (int it = 0; it < max_iterations; ++it) {
+    sym_matvec(P, K, p, q);
+    const double pq = p.dot(q);
+    ++out.iterations;
+    if (!(pq > 0)) {
+      out.negative_curvature = true;
+      if (it == 0) x = z;
+      break;
+    }
+    const double alpha = rz / pq;
+    x += alpha * p;
+    r -= alpha * q;
+    if (r.norm() <= eta * bn) break;
+    M.solve(r, z);
+    const double rz_new = r.dot(z);
+    p = z + (rz_new / rz) * p;
+    rz = rz_new;
+  }
+  return out;
+}
+
 }  // namespace
 
 SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progress& progress) {
@@ -98,7 +168,10 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
 
   progress.update(0, "assembly setup");
   const Assembler asmb(model);
-  CholmodSolver chol(asmb.pattern());
+  const bool krylov = params.method == NonlinearMethod::NewtonKrylov;
+  const bool element_prec = krylov && params.element_preconditioner && asmb.nodal_pressure();
+  const SparsePattern& factor_pattern = element_prec ? asmb.preconditioner_pattern() : asmb.pattern();
+  CholmodSolver chol(factor_pattern);
   const int ndof = asmb.pattern().dofs;
 
   SolveResult res;
@@ -106,8 +179,11 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
   Eigen::VectorXd prescribed = Eigen::VectorXd::Zero(ndof);
   for (const auto& c : model.constraints) prescribed[c.dof] = c.value_mm;
 
-  std::vector<double> K;
-  Eigen::VectorXd R, Rn, delta, ut, un, u_prev = res.u;
+  std::vector<double> K, Kp;
+  Eigen::VectorXd R, Rn, delta, ut, un, u_prev = res.u, minus_R;
+  double eta = 0.1, rn_prev = 0;  // NewtonKrylov forcing term, previous residual
+  double last_shift = 0;          // NewtonKrylov: the diagonal shift the last refresh needed
+  int total_cg = 0;
   Bfgs bfgs;
   bool have_factor = false;
   int total_iterations = 0, cutbacks = 0;
@@ -115,33 +191,36 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
   double last_residual = 0;
   bool first_factor = true;
 
-  auto factorise_at = [&](const Eigen::VectorXd& u, double lam, StepRecord& rec, std::string& why) {
-    Eigen::VectorXd dummy;
-    const Evaluation ev = asmb.evaluate(u, lam, nullptr, &K);
-    if (!ev.ok) {
-      why = "element " + std::to_string(ev.bad_element) + " inverted";
-      return false;
-    }
-    asmb.apply_constraints(&K, nullptr);
-    ++rec.factorisations;
+  // Factorises M (values in factor_pattern order) or, when it is not positive definite away
+  // from the undeformed state (e.g. a large rotation in progress), a shifted M + σ·diag(M):
+  // still a fine metric for the (quasi-)Newton step, the line search keeping it a descent step
+  // (Levenberg–Marquardt).
+  auto factorise_matrix = [&](const std::vector<double>& M, const Eigen::VectorXd& u, StepRecord& rec,
+                              std::string& why) {
     bfgs.clear();
-    if (!chol.factorise(K)) {
-      // Not positive definite away from equilibrium (e.g. a large rotation in progress): a
-      // shifted tangent K + σ·diag(K) is still a fine metric for the (quasi-)Newton step and
-      // the line search keeps it a descent step (Levenberg–Marquardt). Not at λ = 0.
+    // Newton–Krylov only needs a positive definite preconditioner: once a shift was needed,
+    // start the next refresh at that shift instead of paying for failing factorisations.
+    const double start = krylov ? last_shift : 0.0;
+    bool done = false;
+    if (start == 0.0) {
+      ++rec.factorisations;
+      done = chol.factorise(M);
+    }
+    if (!done) {
       bool shifted = false;
-      if (params.max_tangent_shifts > 0 && !u.isZero(0)) {
+      const int shifts = params.max_tangent_shifts + (krylov && params.max_tangent_shifts > 0 ? 2 : 0);
+      if (shifts > 0 && !u.isZero(0)) {
         std::vector<double> Ks;
-        const auto& P = asmb.pattern();
-        for (double sigma = 1e-2; !shifted && sigma <= 1e-2 * std::pow(10.0, params.max_tangent_shifts - 1) * 1.0001;
+        for (double sigma = std::max(start, 1e-2); !shifted && sigma <= 1e-2 * std::pow(10.0, shifts - 1) * 1.0001;
              sigma *= 10) {
-          Ks = K;
-          for (int c = 0; c < P.dofs; ++c) {
-            const int d = P.colptr[c + 1] - 1;  // the diagonal closes each column
-            Ks[d] += sigma * std::abs(K[d]);
+          Ks = M;
+          for (int c = 0; c < factor_pattern.dofs; ++c) {
+            const int d = factor_pattern.colptr[c + 1] - 1;  // the diagonal closes each column
+            Ks[d] += sigma * std::abs(M[d]);
           }
           ++rec.factorisations;
           shifted = chol.factorise(Ks);
+          if (shifted) last_shift = sigma;
         }
       }
       if (!shifted) {
@@ -153,6 +232,17 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
     }
     have_factor = true;
     return true;
+  };
+  auto factorise_at = [&](const Eigen::VectorXd& u, double lam, StepRecord& rec, std::string& why) {
+    const Evaluation ev = element_prec ? asmb.preconditioner(u, Kp, params.preconditioner_volumetric_scale)
+                                       : asmb.evaluate(u, lam, nullptr, &K);
+    if (!ev.ok) {
+      why = "element " + std::to_string(ev.bad_element) + " inverted";
+      return false;
+    }
+    std::vector<double>& M = element_prec ? Kp : K;
+    asmb.apply_constraints(&M, nullptr, &factor_pattern);
+    return factorise_matrix(M, u, rec, why);
   };
 
   while (lambda < 1.0 - 1e-12) {
@@ -200,10 +290,23 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
     bool conv = ok && (rn <= params.absolute_residual || rn <= params.residual_tolerance * rref);
     bool need_factor = params.method == NonlinearMethod::Newton || params.reform_each_step || !have_factor;
     int it = 0;
+    rn_prev = 0;
     while (ok && !conv && it < params.max_iterations) {
       ++it;
+      if (krylov) {
+        // The exact tangent for the matrix-vector products.
+        const Evaluation et = asmb.evaluate(ut, lt, nullptr, &K);
+        if (!et.ok) {
+          why = "element " + std::to_string(et.bad_element) + " inverted";
+          ok = false;
+          break;
+        }
+        asmb.apply_constraints(&K, nullptr);
+      }
       if (need_factor) {
-        if (!factorise_at(ut, lt, rec, why)) {
+        // Newton–Krylov on a tangent with the element pattern: the preconditioner is the tangent.
+        const bool fok = krylov && !element_prec ? factorise_matrix(K, ut, rec, why) : factorise_at(ut, lt, rec, why);
+        if (!fok) {
           if (first_factor && lambda == 0 && why.find("positive") != std::string::npos && ut.isZero(0)) {
             res.failure =
                 "the tangent stiffness is singular at the undeformed state: the boundary conditions "
@@ -218,15 +321,35 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
         first_factor = false;
         need_factor = false;
       }
-      if (params.method == NonlinearMethod::Bfgs)
-        bfgs.apply(chol, R, delta);
-      else
-        chol.solve(R, delta);
-      delta = -delta;
+      bool fresh_factor = false;
+      if (krylov) {
+        // Eisenstat–Walker forcing term (choice 2), never asking for more than convergence needs.
+        if (rn_prev > 0) {
+          double e = 0.9 * (rn / rn_prev) * (rn / rn_prev);
+          if (0.9 * eta * eta > 0.1) e = std::max(e, 0.9 * eta * eta);
+          eta = std::min(e, 0.5);
+        } else {
+          eta = 0.5;
+        }
+        eta = std::max({eta, 0.5 * params.residual_tolerance * rref / std::max(rn, 1e-300), 1e-10});
+        minus_R = -R;
+        const CgResult cg = pcg(asmb.pattern(), K, chol, minus_R, eta, params.cg_max_iterations, delta);
+        rec.cg_iterations += cg.iterations;
+        total_cg += cg.iterations;
+        if (cg.negative_curvature) ++rec.negative_curvature;
+        fresh_factor = rec.factorisations > 0 && cg.iterations <= 1;
+        if (cg.iterations > params.cg_refresh_iterations) need_factor = true;
+      } else {
+        if (params.method == NonlinearMethod::Bfgs)
+          bfgs.apply(chol, R, delta);
+        else
+          chol.solve(R, delta);
+        delta = -delta;
+      }
       // Line search on φ(s) = δ·R(u + sδ).
       const double phi0 = delta.dot(R);
       if (!(phi0 < 0)) {  // not a descent direction: refresh the tangent and retry
-        if (params.method == NonlinearMethod::Bfgs && bfgs.size() > 0) {
+        if ((params.method == NonlinearMethod::Bfgs && bfgs.size() > 0) || (krylov && !fresh_factor)) {
           need_factor = true;
           continue;
         }
@@ -286,11 +409,17 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
       if (params.method == NonlinearMethod::Newton) need_factor = true;
       ut = un;
       R = best_R;
+      rn_prev = rn;
       rn = rnew;
       energy = best_energy;
       rec.min_J = best_minJ;
       rec.increment_mm = max_nodal(step);
       ++total_iterations;
+      if (params.trace)
+        progress.message("λ " + num(lt) + " it " + std::to_string(it) + ": |R| " + num(rn) + " (R0 " + num(rref) +
+                         "), step " + num(best_s) + ", |du| " + num(rec.increment_mm) + " mm, min J " + num(best_minJ) +
+                         ", cg " + std::to_string(rec.cg_iterations) + ", factorisations " +
+                         std::to_string(rec.factorisations) + ", " + num(step_timer.seconds()) + " s");
       conv = rn <= params.residual_tolerance * rref || rn <= params.absolute_residual;
     }
     rec.iterations = it;
@@ -314,7 +443,8 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
       rec.note = why;
       res.steps.push_back(rec);
       ++cutbacks;
-      progress.message("load factor " + num(lt) + ": " + why + "; cutting the step back");
+      progress.message("load factor " + num(lt) + ": " + why + "; cutting the step back (" +
+                       num(step_timer.seconds()) + " s)");
       dl *= 0.5;
       have_factor = false;  // the factor belongs to a rejected state
       if (dl < params.min_load_step) {
@@ -347,6 +477,7 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
                  {"load_steps", steps.size()},
                  {"cutbacks", cutbacks},
                  {"factorisations", factorisations},
+                 {"cg_iterations", total_cg},
                  {"analyse_seconds", chol.analyse_seconds()},
                  {"factor_seconds", chol.factor_seconds()},
                  {"solve_seconds", chol.solve_seconds()},

@@ -30,9 +30,11 @@
 //   {"label": L}, {"surface": "name"} (Gmsh physical surface), {"near_surface": {"surface",
 //   "distance_mm"}}, {"list": [i, ...]} (mesh node indices), {"boundary": true}; optional
 //   "tolerance_mm" (default 1e-6). An empty node set is an error naming the boundary.
-// solver: element ("tet4" | "tet4-locking-free" | "tet10"), method ("bfgs" | "newton"),
-//   initial_load_step, min_load_step, max_load_step, max_iterations, target_iterations,
-//   residual_tolerance, line_search, max_bfgs_updates, reform_each_step, extrapolate, max_steps.
+// solver: element ("tet4" | "tet4-locking-free" | "tet10"), method ("newton-krylov" | "bfgs" |
+//   "newton"), initial_load_step, min_load_step, max_load_step, max_iterations, target_iterations,
+//   residual_tolerance, line_search, max_bfgs_updates, reform_each_step, extrapolate, max_steps,
+//   preconditioner ("tangent" | "element": newton-krylov's factor for tet4-locking-free),
+//   preconditioner_volumetric_scale, cg_refresh_iterations (see fem/solver/solver.hpp).
 // output: mesh (.vtu with point data displacement_mm), nodal_displacement_csv
 //   (node,x,y,z,ux,uy,uz in mm, the mesh file's node order), report (.json).
 #include <nlohmann/json.hpp>

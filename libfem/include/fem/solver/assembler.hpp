@@ -59,9 +59,19 @@ class Assembler {
   Evaluation evaluate(const Eigen::VectorXd& u, double lambda, Eigen::VectorXd* residual,
                       std::vector<double>* tangent) const;
 
+  // A preconditioner for the tangent with the element pattern (nodes coupled only within an
+  // element): the tangent itself without nodal pressure; with it (tet4-locking-free), the plain
+  // tet4 tangent whose volumetric stiffness, integrated per element, is scaled by
+  // `volumetric_scale` (the element-wise volumetric stiffness bounds the nodal one from above).
+  // Values in preconditioner_pattern() order. Returns !ok when an element is inverted.
+  Evaluation preconditioner(const Eigen::VectorXd& u, std::vector<double>& tangent, double volumetric_scale) const;
+  bool nodal_pressure() const { return anp_; }
+  const SparsePattern& preconditioner_pattern() const { return anp_ ? pattern1_ : pattern_; }
+
   // Zeroes rows/columns of constrained dofs (keeping their diagonal, or 1 if not positive) and
-  // their residual entries.
-  void apply_constraints(std::vector<double>* tangent, Eigen::VectorXd* residual) const;
+  // their residual entries. `pattern`: the tangent's (default pattern()).
+  void apply_constraints(std::vector<double>* tangent, Eigen::VectorXd* residual,
+                         const SparsePattern* pattern = nullptr) const;
   const std::vector<char>& constrained() const { return constrained_; }
 
   // Profiling: evaluations without / with the tangent and their wall seconds.
@@ -85,7 +95,10 @@ class Assembler {
   mutable std::vector<char> elem_ok_;
   mutable std::vector<double> Je_, pbar_, pU_, pdU_, pd2U_;
   mutable std::vector<char> p_ok_;
-  SparsePattern pattern_;
+  Evaluation evaluate_impl(const Eigen::VectorXd& u, double lambda, Eigen::VectorXd* residual,
+                           std::vector<double>* tangent, bool element_volumetric, double volumetric_scale) const;
+  SparsePattern pattern_, pattern1_;  // full; element-only (nodal pressure)
+  std::vector<int> pair_block1_;      // pair_block_ in pattern1_ (nodal pressure)
   Eigen::VectorXd f_ext_;
   std::vector<char> constrained_;
   mutable Counters counters_;

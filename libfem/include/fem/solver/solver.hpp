@@ -19,6 +19,18 @@
 // (K + σ·diag K, Levenberg–Marquardt) before the step is cut back. Measured on the issue's
 // half-ellipsoid (bench-fem): BFGS needs about half the CPU time of Newton.
 //
+// Method NewtonKrylov (default): inexact Newton. Each iteration assembles the exact tangent
+// K and solves K δ = −R by preconditioned conjugate gradients to the Eisenstat–Walker forcing
+// tolerance (choice 2), truncated at negative curvature (Steihaug: an indefinite tangent
+// still yields a descent step, no cutback). The preconditioner is a CHOLMOD factor kept across
+// iterations and load steps and refreshed only when CG needed more than cg_refresh_iterations:
+// for tet4/tet10 the tangent itself, for tet4-locking-free by default the element-pattern
+// tangent with its volumetric stiffness scaled by 0.2 (Assembler::preconditioner), whose
+// factor has 2.5–4x fewer non-zeros than that of the 2-ring nodal-pressure tangent
+// (element_preconditioner = false factorises that exact tangent instead). A preconditioner
+// that is not positive definite is shifted, the next refresh starting at the shift that
+// worked. Measured (bench-fem, the mri2mri phantom): see docs/fem.md.
+//
 // Convergence: ‖R‖ ≤ residual_tolerance · ‖R₀‖ (R₀: the step's first residual) or
 // ‖R‖ ≤ absolute_residual (Pa·mm², = 1e-6 N). Units: u in mm, forces Pa·mm², energy Pa·mm³.
 #include <Eigen/Core>
@@ -31,12 +43,13 @@
 
 namespace fem {
 
-enum class NonlinearMethod { Newton, Bfgs };
-NonlinearMethod parse_nonlinear_method(const std::string& name);  // "newton", "bfgs"
+enum class NonlinearMethod { Newton, Bfgs, NewtonKrylov };
+// "newton", "bfgs", "newton-krylov"
+NonlinearMethod parse_nonlinear_method(const std::string& name);
 std::string to_string(NonlinearMethod method);
 
 struct SolverParams {
-  NonlinearMethod method = NonlinearMethod::Bfgs;
+  NonlinearMethod method = NonlinearMethod::NewtonKrylov;
   double initial_load_step = 0.25;  // first Δλ
   double min_load_step = 1e-4;      // smallest Δλ before giving up
   double max_load_step = 1.0;
@@ -51,14 +64,20 @@ struct SolverParams {
   double bfgs_reform_ratio = 0.9;  // Bfgs: refactorise when ‖R‖ falls by less than this factor
   bool reform_each_step = false;   // Bfgs: a fresh tangent at the start of every step
   int max_tangent_shifts = 2;      // tries K + σ diag(K), σ = 1e-2, 1e-1, … when K is not SPD
+  int cg_max_iterations = 200;          // NewtonKrylov: PCG iterations per Newton iteration
+  int cg_refresh_iterations = 25;       // NewtonKrylov: refactorise the preconditioner beyond this
+  bool element_preconditioner = true;            // tet4-locking-free: the element-pattern preconditioner
+  double preconditioner_volumetric_scale = 0.2;  // its volumetric scale (see Assembler::preconditioner)
   bool extrapolate = true;         // predictor u + (Δλ/Δλ_prev)(u − u_prev)
   int max_steps = 200;
+  bool trace = false;  // one progress message per iteration
 };
 
 struct StepRecord {
   double lambda = 0, dlambda = 0;
   bool converged = false;
   int iterations = 0, factorisations = 0, shifted_tangents = 0;
+  int cg_iterations = 0, negative_curvature = 0;  // NewtonKrylov
   double residual0 = 0, residual = 0;  // Pa·mm²
   double increment_mm = 0;             // max nodal |Δu| of the last iteration
   double energy = 0;                   // Π at the end of the step (Pa·mm³)
