@@ -23,7 +23,8 @@ Material make(double mu, double K, MaterialModel model, VolumetricForm form) {
 
 // Cook's membrane, plane strain (uz = 0 everywhere, one element thick), left edge clamped,
 // uniform shear traction (Pa) on the right edge in 10 load steps; uy at (48, y_probe).
-double cook_uy(int n, ElementType type, const Material& mat, double traction_pa, double y_probe) {
+double cook_uy(int n, ElementType type, const Material& mat, double traction_pa, double y_probe,
+               SolverParams p = {}) {
   FeModel m = model_from_mesh(cook_membrane_mesh(n, 1.0), type, "cook");
   m.materials = {mat};
   for (std::size_t i = 0; i < m.node_count(); ++i) set_constraint(m, 3 * static_cast<int>(i) + 2, 0);
@@ -31,7 +32,6 @@ double cook_uy(int n, ElementType type, const Material& mat, double traction_pa,
     for (int k = 0; k < 2; ++k) set_constraint(m, 3 * i + k, 0);
   const auto right = nodes_on_plane(m, {48, 0, 0}, {1, 0, 0}, 1e-9);
   add_surface_traction(m, boundary_faces_within(m, right), {0, traction_pa, 0});
-  SolverParams p;
   p.initial_load_step = 0.1;
   p.max_load_step = 0.1;
   const SolveResult r = solve(m, p, reg::null_progress());
@@ -80,3 +80,4 @@ TEST(FemVerification, CookMembraneNearlyIncompressibleLockingDetector) {
   EXPECT_LT(tet4, 4.70);  // the plain tet locks
   EXPECT_GT(anp, 2.0 * tet4);
 }
+

@@ -24,10 +24,11 @@
 // tolerance (choice 2), truncated at negative curvature (Steihaug: an indefinite tangent
 // still yields a descent step, no cutback). The preconditioner is a CHOLMOD factor kept across
 // iterations and load steps and refreshed only when CG needed more than cg_refresh_iterations:
-// for tet4/tet10 the tangent itself, for tet4-locking-free by default the element-pattern
-// tangent with its volumetric stiffness scaled by 0.2 (Assembler::preconditioner), whose
-// factor has 2.5–4x fewer non-zeros than that of the 2-ring nodal-pressure tangent
-// (element_preconditioner = false factorises that exact tangent instead). A preconditioner
+// the tangent itself (for tet4-locking-free the 2-ring nodal-pressure tangent). Optionally
+// (element_preconditioner) the element-pattern tangent with its volumetric stiffness scaled
+// by 0.2 (Assembler::preconditioner), whose factor has 2.5–4x fewer non-zeros: faster on the
+// phantom, but on the nearly incompressible Cook membrane (K/G = 5000, 30/side) it ended at a
+// wrong state (3.54 mm against 6.57), so it is off by default. A preconditioner
 // that is not positive definite is shifted, the next refresh starting at the shift that
 // worked. Measured (bench-fem, the mri2mri phantom): see docs/fem.md.
 //
@@ -66,7 +67,7 @@ struct SolverParams {
   int max_tangent_shifts = 2;      // tries K + σ diag(K), σ = 1e-2, 1e-1, … when K is not SPD
   int cg_max_iterations = 200;          // NewtonKrylov: PCG iterations per Newton iteration
   int cg_refresh_iterations = 25;       // NewtonKrylov: refactorise the preconditioner beyond this
-  bool element_preconditioner = true;            // tet4-locking-free: the element-pattern preconditioner
+  bool element_preconditioner = false;           // tet4-locking-free: the element-pattern preconditioner
   double preconditioner_volumetric_scale = 0.2;  // its volumetric scale (see Assembler::preconditioner)
   bool extrapolate = true;         // predictor u + (Δλ/Δλ_prev)(u − u_prev)
   int max_steps = 200;
