@@ -38,6 +38,7 @@ BIN="${REGFEM_BIN:-$here/../build/bin}"
 PY="${REGFEM_PYTHON:-/usr/bin/python3}"
 T() { local t="$1"; shift; if [[ -x "$BIN/$t" ]]; then "$BIN/$t" "$@"; else "$t" "$@"; fi; }
 die() { echo "fe_synth: $*" >&2; exit 1; }
+number() { [[ "$2" =~ ^-?[0-9]+([.][0-9]*)?([eE][-+]?[0-9]+)?$ ]] || die "$1 '$2' is not a number"; }
 THREADS="${REGFEM_THREADS:-1}"
 
 cmd_geometry() {
@@ -135,6 +136,7 @@ JSON
 
 cmd_case() {
   local geom="$1" out="$2" mu="$3" skin="$4" tilt="$5" boundary="$6" slide="$7"
+  number mu_pa "$mu"; number skin_ratio "$skin"; number tilt_deg "$tilt"; number slide_mm "$slide"
   [[ -f "$geom/mesh.msh" && -f "$geom/scene.env" ]] || die "$geom: not a geometry folder (run fe_synth.sh geometry)"
   geom="$(cd "$geom" && pwd)"
   local tmp="$out.tmp"; rm -rf "$tmp"; mkdir -p "$tmp"; tmp="$(cd "$tmp" && pwd)"
@@ -149,15 +151,17 @@ cmd_case() {
   T reg-warp --quiet "$geom/skin_open.ply" -t "$tmp/u_prone.nii.gz" -o "$tmp/supine_skin.ply"
   T reg-warp --quiet --allow-outside "$geom/landmarks.csv" -t "$tmp/u_prone.nii.gz" -o "$tmp/supine_landmarks.csv"
   "$PY" "$here/label_mask.py" "$tmp/supine_labels.nii.gz" "$tmp/supine_mask.nii.gz" 1 2 3 4 6
+  local cpu tmp_times="$tmp/times.txt"; times > "$tmp_times"; cpu=$(tail -1 "$tmp_times" | awk '{ s = 0; for (i = 1; i <= 2; ++i) { split($i, a, "m"); s += a[1] * 60 + a[2] } printf "%.2f", s }')
   cat > "$tmp/case.json" <<JSON
 {"params": {"mu_pa": $mu, "skin_ratio": $skin, "tilt_deg": $tilt, "boundary": "$boundary", "slide_mm": $slide},
- "geometry": "$geom", "seconds": {"fem_solve": $((t1 - t0)), "total": $((SECONDS - t0))}}
+ "geometry": "$geom", "seconds": {"fem_solve": $((t1 - t0)), "total": $((SECONDS - t0)), "cpu": $cpu}}
 JSON
   rm -rf "$out"; mv "$tmp" "$out"
 }
 
 cmd_knownwarp_case() {
   local geom="$1" out="$2" amp="$3" wseed="$4"
+  number amplitude_mm "$amp"; number warp_seed "$wseed"
   [[ -f "$geom/phantom_args.txt" ]] || die "$geom: not a geometry folder (run fe_synth.sh geometry)"
   local tmp="$out.tmp"; rm -rf "$tmp"; mkdir -p "$tmp"
   local t0=$SECONDS

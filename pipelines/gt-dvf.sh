@@ -205,7 +205,7 @@ PY
   if [[ "$verdict" == met* ]]; then met=1; break; fi
 done
 # CPU seconds of the tools so far (user + system of the children), for throughput figures.
-cpu=$(times | tail -1 | awk '{ s = 0; for (i = 1; i <= 2; ++i) { split($i, a, "m"); s += a[1] * 60 + a[2] } printf "%.2f", s }')
+tmp_times=times.txt; times > "$tmp_times"; cpu=$(tail -1 "$tmp_times" | awk '{ s = 0; for (i = 1; i <= 2; ++i) { split($i, a, "m"); s += a[1] * 60 + a[2] } printf "%.2f", s }')
 "$PY" - "$tol_t" "$tol_n" "$met" "$n_landmarks" "$cpu" "$((SECONDS - t_start))" <<'PY'
 import json, sys
 tt, tn, met, n = float(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])

@@ -3,7 +3,7 @@
 # known-warp phantom cases (coarse phantom, 24³ learning grid, so it stays short):
 #  1. one case has a broken sweep row: it fails, is reported in summary.md, the others go on;
 #  2. the run is killed (SIGKILL, the whole process group) once a few records exist;
-#  3. the rerun redoes only what is missing: finished records are not rewritten (same inode and
+#  3. the rerun (after --unlock, needed after a SIGKILL) redoes only what is missing: finished records are not rewritten (same inode and
 #     mtime), every record is whole (h5py reads it), and all nine good cases are validated;
 #  4. after fixing the row, a third run does that case only.
 set -euo pipefail
@@ -37,7 +37,8 @@ echo "killed with $(echo "$before" | grep -c h5) records"
 [[ $(echo "$before" | grep -c h5) -ge 3 ]] || { tail -30 run1.log; exit 1; }
 declare -A stamp
 for f in $before; do stamp[$f]=$(stat -c '%i %Y' "$f"); done
-# 3. Rerun: keeps going past the broken case, exits non-zero because of it.
+# 3. Rerun (after a hard kill Snakemake's lock stays: --unlock first, as its message says).
+"${snake[@]}" --unlock > unlock.log 2>&1
 if "${snake[@]}" > run2.log 2>&1; then echo "rerun should report the broken case"; exit 1; fi
 for f in $before; do [[ "$(stat -c '%i %Y' "$f")" == "${stamp[$f]}" ]] || { echo "$f was redone"; exit 1; }; done
 grep -q "case_0007 | FAILED" run/summary.md || { cat run/summary.md; exit 1; }
