@@ -315,6 +315,18 @@ def cmd_validate(a):
                 if any(x is None for x in d):
                     continue
                 out[f"{n}_field_error_mm"] = float(np.linalg.norm(lp[n] + np.array(d) - ls[n]))
+    if a.surface_pairs:  # NICP correspondences against the reference field at the prone points
+        sp, ss = read_lm(a.surface_pairs[0]), read_lm(a.surface_pairs[1])
+        _, r0 = load_nii(a.u_ref)
+        r0 = np.moveaxis(r0.reshape(r0.shape[:3] + (3,)).astype(np.float64), -1, 0)
+        errs = []
+        for n, p in sp.items():
+            d = [trilinear(r0[c], ri.affine, p) for c in range(3)]
+            if n in ss and all(x is not None for x in d):
+                errs.append(float(np.linalg.norm(p + np.array(d) - ss[n])))
+        if errs:
+            out["surface_correspondence_mean_mm"] = float(np.mean(errs))
+            out["surface_correspondence_p95_mm"] = float(np.percentile(errs, 95))
     if a.attempts and os.path.exists(a.attempts):
         out["achieved"] = json.load(open(a.attempts)).get("achieved", {})
     if a.params and os.path.exists(a.params):
@@ -374,22 +386,25 @@ def cmd_summary(a):
             rows.append((os.path.basename(path), None))
             continue
         rows.append((os.path.basename(path).replace(".json", ""), json.load(open(path))))
-    lines = ["| case | params | tumour (mm) | nipple (mm) | mean err in volume (mm) | p95 (mm) | max (mm) | "
-             "mean \\|u_FE\\| (mm) | min det J | attempts | met |", "|" + " --- |" * 11]
+    lines = ["| case | params | tumour (mm) | nipple (mm) | tumour / nipple via U_GT vs FE (mm) | mean err in volume (mm) | "
+             "p95 (mm) | max (mm) | mean \\|u_FE\\| (mm) | skin corr. err (mm) | min det J | attempts | met |",
+             "|" + " --- |" * 13]
     vals = {"t": [], "n": [], "m": [], "j": []}
     for name, d in rows:
         if d is None:
-            lines.append(f"| {name} | failed / missing |" + " |" * 9)
+            lines.append(f"| {name} | failed / missing |" + " |" * 11)
             continue
         ach = d.get("achieved", {})
         t, n = ach.get("tumour_mm", float("nan")), ach.get("nipple_mm", float("nan"))
         vals["t"].append(t); vals["n"].append(n); vals["m"].append(d["mean_error_mm"]); vals["j"].append(d.get("min_detj", float("nan")))
-        lines.append("| %s | %s | %.2f | %.2f | %.2f | %.2f | %.2f | %.1f | %.3f | %s | %s |" % (
-            name, fmt_params(d.get("params", "")), t, n, d["mean_error_mm"], d["p95_error_mm"], d["max_error_mm"],
-            d["mean_reference_displacement_mm"], d.get("min_detj", float("nan")), ach.get("attempts", "?"),
+        lines.append("| %s | %s | %.2f | %.2f | %.2f / %.2f | %.2f | %.2f | %.2f | %.1f | %.2f | %.3f | %s | %s |" % (
+            name, fmt_params(d.get("params", "")), t, n, d.get("tumour_field_error_mm", float("nan")),
+            d.get("nipple_field_error_mm", float("nan")), d["mean_error_mm"], d["p95_error_mm"], d["max_error_mm"],
+            d["mean_reference_displacement_mm"], d.get("surface_correspondence_mean_mm", float("nan")),
+            d.get("min_detj", float("nan")), ach.get("attempts", "?"),
             "yes" if ach.get("met") else "NO"))
     if vals["m"]:
-        lines.append("| **median** | | %.2f | %.2f | %.2f | | | | %.3f | | |" % (
+        lines.append("| **median** (min det J: min) | | %.2f | %.2f | | %.2f | | | | | %.3f | | |" % (
             np.median(vals["t"]), np.median(vals["n"]), np.median(vals["m"]), np.min(vals["j"])))
     text = "\n".join(lines) + "\n"
     if a.output == "-":
@@ -417,7 +432,7 @@ def main():
         q.add_argument(k, required=True, dest=None if k != "-o" else "output")
     q.add_argument("--detj"); q.add_argument("--lm-prone"); q.add_argument("--lm-supine"); q.add_argument("--attempts")
     q.add_argument("--names", nargs="+", default=["tumour", "nipple"]); q.add_argument("--params")
-    q.add_argument("--u-full")
+    q.add_argument("--u-full"); q.add_argument("--surface-pairs", nargs=2)
     q = s.add_parser("status"); q.add_argument("--cases", nargs="+", required=True); q.add_argument("-o", dest="output", required=True)
     q = s.add_parser("summary"); q.add_argument("files", nargs="+"); q.add_argument("-o", dest="output", default="-")
     a = p.parse_args()

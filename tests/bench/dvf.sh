@@ -31,6 +31,7 @@ tail -n +2 sweep.tsv | while IFS=$'\t' read -r name mu skin tilt boundary slide;
   "$PY" "$src/pipelines/dvf_tools.py" validate --u-gt "work/$name/u_gt.nii.gz" --u-ref "synth/$name/u_prone.nii.gz" \
     --mask "work/$name/mask_p.nii.gz" --u-full "work/$name/u_full.nii.gz" --detj "work/$name/detj.nii.gz" \
     --lm-prone geometry/landmarks.csv --lm-supine "work/$name/lm_s_aligned.csv" --attempts "work/$name/achieved.json" \
+    --surface-pairs "work/$name/surf_p.csv" "work/$name/surf_s.csv" \
     --params "synth/$name/case.json" -o "validation_$name.json"
 done
 "$PY" - <<'PY'

@@ -5,6 +5,9 @@ slurm: true
 jobs: 100
 keep-going: true
 rerun-incomplete: true
+# Redo only what is missing or older than its inputs, not what an edited rule would change
+# (snakemake 7 default also reruns on code/params changes); force those with -R RULE.
+rerun-triggers: mtime
 latency-wait: 60
 show-failed-logs: true
 default-resources:
