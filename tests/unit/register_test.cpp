@@ -5,6 +5,7 @@
 
 #include <Eigen/Geometry>
 #include <cmath>
+#include <limits>
 #include <cstdlib>
 #include <random>
 
@@ -432,4 +433,114 @@ TEST(FfdRegistration, IntensityOutliersAreClipped) {
   const double before = rmse_zero(c.g, c.amp, 10);
   const auto r = FfdRegistration(p).run(c.fixed, spiky, null_progress());
   EXPECT_LT(field_rmse(r.transform, c.g, c.amp, 10), 0.3 * before);
+}
+
+// ---- more extremes (DESIGN.md's list) ------------------------------------------------------
+
+TEST(AffineRegistration, ExtremesGiveClearErrors) {
+  FfdCase c(24, {2, 2, 2}, false);
+  AffineParams p;
+  p.levels = 1;
+  p.max_iterations = 2;
+  auto message = [&](const ImageF& f, const ImageF& m, const Mask* mask) {
+    try {
+      AffineRegistration r(p);
+      if (mask) r.fixed_mask(*mask);
+      r.run(f, m, null_progress());
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  const ImageF constant(c.g, 5.0f);
+  EXPECT_NE(message(constant, c.moving, nullptr).find("fixed image"), std::string::npos);
+  EXPECT_NE(message(constant, c.moving, nullptr).find("constant"), std::string::npos);
+  EXPECT_NE(message(c.fixed, constant, nullptr).find("moving image"), std::string::npos);
+  const Mask empty(c.g, 0);
+  EXPECT_NE(message(c.fixed, c.moving, &empty).find("empty"), std::string::npos);
+  ImageF far = c.moving;
+  far.geometry.origin += Eigen::Vector3d(0, 0, -400);
+  EXPECT_NE(message(c.fixed, far, nullptr).find("do not overlap"), std::string::npos);
+  ImageF nan_image(c.g, std::numeric_limits<float>::quiet_NaN());
+  EXPECT_NE(message(nan_image, c.moving, nullptr).find("no finite voxel"), std::string::npos);
+}
+
+// NaN and Inf voxels (e.g. outside a resampled field of view): excluded from the samples
+// (fixed) and from the histogram (moving), never propagated into the transform.
+TEST(FfdRegistration, NanAndInfVoxelsAreExcluded) {
+  FfdCase c(32, {2, 2, 2}, false);
+  ImageF fixed = c.fixed, moving = c.moving;
+  for (int k = 0; k < 32; ++k)
+    for (int j = 0; j < 32; ++j) {
+      fixed.at(0, j, k) = std::numeric_limits<float>::quiet_NaN();
+      moving.at(31, j, k) = std::numeric_limits<float>::infinity();
+      moving.at(30, j, k) = -std::numeric_limits<float>::infinity();
+    }
+  FfdParams p;
+  p.levels = 2;
+  p.max_iterations = 30;
+  const double before = rmse_zero(c.g, c.amp, 10);
+  for (SimilarityMetric metric : {SimilarityMetric::NMI, SimilarityMetric::SSD}) {
+    p.metric = metric;
+    const auto r = FfdRegistration(p).run(fixed, moving, null_progress());
+    for (const auto& v : r.transform.coefficients()) ASSERT_TRUE(v.allFinite());
+    EXPECT_TRUE(std::isfinite(r.report.residual));
+    EXPECT_LT(field_rmse(r.transform, c.g, c.amp, 10), 0.4 * before) << metric_name(metric);
+  }
+}
+
+// Control-point spacing above the image extent (4 nodes per axis: a near-affine cubic) and
+// below two voxels (one voxel, no regularisation): finite results, folding reported/corrected.
+TEST(FfdRegistration, SpacingAboveTheImageAndBelowTwoVoxels) {
+  FfdCase c(24, {2, 2, 2}, false);
+  FfdParams p;
+  p.levels = 1;
+  p.max_iterations = 15;
+  p.spacing_mm = 500;
+  const auto big = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+  EXPECT_EQ(big.transform.lattice().size[0], 4);
+  for (const auto& v : big.transform.coefficients()) ASSERT_TRUE(v.allFinite());
+  EXPECT_LT(field_rmse(big.transform, c.g, c.amp, 10), rmse_zero(c.g, c.amp, 10));
+  p.spacing_mm = 2;  // one voxel
+  p.bending = 0;
+  p.max_iterations = 20;
+  const auto tiny = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+  for (const auto& v : tiny.transform.coefficients()) ASSERT_TRUE(v.allFinite());
+  const auto& lvl = tiny.report.details["levels"][0];
+  EXPECT_EQ(lvl["folded_voxels_after_correction"].get<std::size_t>(), 0u) << lvl.dump();
+  EXPECT_GT(tiny.report.details["jacobian_min"].get<double>(), 0);
+  // Without the correction, folding is reported, not hidden.
+  p.correct_folding = false;
+  p.max_step_voxels = 3;
+  const auto raw = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+  const auto& rl = raw.report.details["levels"][0];
+  EXPECT_EQ(rl["folded_voxels_after_correction"].get<std::size_t>(), rl["folded_voxels"].get<std::size_t>());
+  EXPECT_EQ(raw.report.details["folded_fraction"].get<double>() > 0, raw.report.details["jacobian_min"].get<double>() <= 0);
+}
+
+// A one-voxel-thick image (a single slice): in-plane motion recovered, nothing non-finite.
+TEST(FfdRegistration, OneVoxelThickImage) {
+  Geometry g;
+  g.size = {48, 48, 1};
+  g.spacing = {1.5, 1.5, 3};
+  g.origin = {-35.25, -35.25, 0};
+  const Texture tex(30, 11);
+  const Eigen::Vector3d shift(1.2, -0.8, 0);
+  const ImageF fixed = make_image(g, [&](const Eigen::Vector3d& x) { return tex(x + shift); });
+  const ImageF moving = make_image(g, tex);
+  FfdParams p;
+  p.levels = 2;
+  p.spacing_mm = 15;
+  p.max_iterations = 30;
+  const auto r = FfdRegistration(p).run(fixed, moving, null_progress());
+  for (const auto& v : r.transform.coefficients()) ASSERT_TRUE(v.allFinite());
+  double ss = 0;
+  int n = 0;
+  for (int j = 12; j < 36; ++j)
+    for (int i = 12; i < 36; ++i) {
+      const Eigen::Vector3d x = g.voxel_world(i, j, 0);
+      ss += (r.transform.apply(x) - x - shift).head<2>().squaredNorm();
+      ++n;
+    }
+  EXPECT_LT(std::sqrt(ss / n), 0.3 * shift.norm());
 }

@@ -255,7 +255,7 @@ namespace {
 // Trilinear value and index-space gradient. The image extends half a voxel past its border
 // voxel centres (constant there, zero gradient across the border) so that samples sitting
 // exactly on the border centres — every border sample of an aligned pair at identity — do
-// not drop out under a tiny motion; false beyond that.
+// not drop out under a tiny motion; false beyond that, and where a non-finite voxel takes part.
 inline bool trilinear(const ImageF& img, const Eigen::Vector3f& p_in, float& value, Eigen::Vector3f* grad) {
   const auto& s = img.geometry.size;
   int i0[3];
@@ -280,6 +280,7 @@ inline bool trilinear(const ImageF& img, const Eigen::Vector3f& p_in, float& val
   const float c01 = v001 * gx + v101 * f[0], c11 = v011 * gx + v111 * f[0];
   const float c0 = c00 * gy + c10 * f[1], c1 = c01 * gy + c11 * f[1];
   value = c0 * gz + c1 * f[2];
+  if (!std::isfinite(value)) return false;  // NaN/Inf voxels of the moving image: sample excluded
   if (grad) {
     const float d00 = v100 - v000, d10 = v110 - v010, d01 = v101 - v001, d11 = v111 - v011;
     (*grad)[0] = (d00 * gy + d10 * f[1]) * gz + (d01 * gy + d11 * f[1]) * f[2];
