@@ -23,6 +23,8 @@ struct ParameterSpec {
   std::string name;
   double lower = 0, upper = 1;   // box bounds (lower < upper)
   double initial = 0.5;          // inside [lower, upper]
+  bool log_scale = false;        // search in log θ (needs lower > 0): steps and tolerances are
+                                 // relative, as suits stiffnesses that span a decade
 };
 
 enum class SearchAlgorithm { Bobyqa, Cobyla, NelderMead, Subplex };
@@ -32,7 +34,8 @@ struct BoundedSearchParams {
   SearchAlgorithm algorithm = SearchAlgorithm::Bobyqa;
   int max_evaluations = 40;            // cap on evaluations (cached repeats do not count)
   double xtol_rel = 1e-3;              // stop when θ changes by less than this, relative
-  double ftol_rel = 1e-4;              // stop when Φ changes by less than this, relative
+  double ftol_rel = 1e-6;              // stop when Φ changes by less than this, relative (1e-4
+                                       // stops early where Φ hardly sees one parameter: bench-optimise)
   double initial_step_fraction = 0.2;  // first trust-region radius, as a fraction of the range
   double cache_resolution = 1e-6;      // relative θ agreement that counts as the same point
   FailurePolicy on_failure = FailurePolicy::Penalty;
