@@ -9,6 +9,7 @@
 #endif
 
 #include "reg/core/error.hpp"
+#include "reg/core/random.hpp"
 #include "reg/image/interpolate.hpp"
 #include "reg/register/bspline_transform.hpp"
 
@@ -530,13 +531,7 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
 
 // ---- shared set-up ------------------------------------------------------------------------
 
-double voxel_hash(std::uint64_t i) {
-  std::uint64_t z = i + 0x9e3779b97f4a7c15ull;
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-  z ^= z >> 31;
-  return static_cast<double>(z >> 11) * (1.0 / 9007199254740992.0);
-}
+double voxel_hash(std::uint64_t i) { return unit_interval(splitmix64(i)); }
 
 PreparedPair prepare_pair(const ImageF& fixed_in, const ImageF& moving_in, const Mask* mask, const PairSetup& s,
                           const std::string& who) {
