@@ -7,7 +7,7 @@
 # Then a speed-accuracy sweep of reg-ffd (spacing x levels x iterations x bins, both pairs).
 #
 #   tests/bench/ffd.sh [BUILD_DIR] [OUT_DIR]
-#   env: REPEATS (3), PEER_REPEATS (1), THREADS (2), SWEEP (1), VOXEL (1.368)
+#   env: REPEATS (3), PEER_REPEATS (1), THREADS (2), SWEEP (1 | quick | 0), SWEEP_ONLY (0), VOXEL (1.368)
 #
 # The machine is shared and noisy: quote medians, compare only runs of the same session.
 set -euo pipefail
@@ -106,6 +106,7 @@ table="$out/ffd-bench.md"
 } > "$table"
 
 for pair in mono multi; do
+  [ "${SWEEP_ONLY:-0}" = 1 ] && break
   d="$out/$pair"; mkdir -p "$d"
   [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" $([ $pair = multi ] && echo --multimodal)
   tools="regfem elastix elastix-nmi plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
@@ -145,14 +146,27 @@ done
 echo "load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$table"
 cat "$table"
 
-[ "${SWEEP:-1}" = 1 ] || exit 0
+[ "${SWEEP:-1}" = 0 ] && exit 0
 # Speed-accuracy sweep on both pairs (one run each); the default is marked.
+# SWEEP=1: the full grid 5/10/20 mm x 2/3 levels x 50/150 iterations x 32/64 bins (24 rows);
+# SWEEP=quick: 9 rows around the default (what docs/register.md shows). SWEEP_ONLY=1 skips the
+# peer table (reuses OUT/mono and OUT/multi).
+configs=()
+if [ "${SWEEP:-1}" = quick ]; then
+  configs=("5 3 150 32" "5 3 150 64" "10 2 150 32" "10 2 150 64" "10 3 150 32" "10 3 150 64" "10 3 50 64"
+           "20 3 150 32" "20 3 150 64")
+else
+  for spacing in 5 10 20; do for levels in 2 3; do for its in 50 150; do for bins in 32 64; do
+    configs+=("$spacing $levels $its $bins")
+  done; done; done; done
+fi
 sweep="$out/ffd-sweep.md"
 {
   echo "| spacing mm | levels | max iterations | bins | mono wall s | mono CPU s | mono RMSE mm | multi wall s | multi CPU s | multi RMSE mm | multi / mono |"
   echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 } > "$sweep"
-for spacing in 5 10 20; do for levels in 2 3; do for its in 50 150; do for bins in 32 64; do
+for cfg in "${configs[@]}"; do
+  read -r spacing levels its bins <<< "$cfg"
   row=""
   for pair in mono multi; do
     d="$out/$pair"
@@ -166,6 +180,6 @@ for spacing in 5 10 20; do for levels in 2 3; do for its in 50 150; do for bins 
   done
   mark=""; [ $spacing = 10 ] && [ $levels = 3 ] && [ $its = 150 ] && [ $bins = 64 ] && mark=" **(default)**"
   printf "| %s | %s | %s | %s%s %s| %.2f |\n" $spacing $levels $its $bins "$mark" "$row" "$(echo "$multi_rmse / $mono_rmse" | bc -l)" >> "$sweep"
-done; done; done; done
+done
 echo "load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$sweep"
 cat "$sweep"
