@@ -39,7 +39,7 @@ double median(std::vector<double> v) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+int run(int argc, char** argv) {
   std::setvbuf(stdout, nullptr, _IOLBF, 0);   // figures appear as they are measured
   const int landmarks = argc > 1 ? std::atoi(argv[1]) : 5000;
   const int repeats = argc > 2 ? std::atoi(argv[2]) : 1;
@@ -111,10 +111,13 @@ int main(int argc, char** argv) {
   const double t_exact = te.seconds(), c_exact = cpu_seconds() - ce0;
   std::printf("    exact kernel sums: wall %.2f s, CPU %.2f s\n", t_exact, c_exact);
   std::printf("\n[2] dense flow, 64^3 grid, %s control points\n", result.report.details["control_points"].dump().c_str());
-  for (double spacing : {0.5, 0.35, 0.25}) {
+  const double default_padding = reg::DenseFlowParams{}.fft_padding_sigma;
+  for (auto [spacing, padding] : std::vector<std::pair<double, double>>{
+           {0.5, default_padding}, {0.35, default_padding}, {0.35, 2.0}, {0.4, 2.0}, {0.25, default_padding}}) {
     reg::DenseFlowParams F;
     F.method = reg::FlowMethod::Fft;
     F.fft_spacing_sigma = spacing;
+    F.fft_padding_sigma = padding;
     F.error_samples = 0;
     std::vector<double> tf, cf;
     reg::DenseFlowResult fft;
@@ -131,10 +134,24 @@ int main(int argc, char** argv) {
       max_mag = std::max(max_mag, static_cast<double>(exact.field.voxels[q].norm()));
       sum2 += (exact.field.voxels[q] - fft.field.voxels[q]).squaredNorm();
     }
-    std::printf("    fft spacing %.2f sigma (grid %s): wall %.3f s (%.0fx faster), CPU %.3f s (%.0fx); max error %.4f mm = %.3f %% of "
+    std::printf("    fft spacing %.2f sigma, padding %.1f sigma (grid %s): wall %.3f s (%.0fx faster), CPU %.3f s (%.0fx); max error %.4f mm = %.3f %% of "
                 "max |u| %.2f mm, RMS %.4f mm   [goal >= 20x at <= 1 %%]\n",
-                spacing, fft.report.details["fft_grid"].dump().c_str(), median(tf), t_exact / median(tf), median(cf),
+                spacing, padding, fft.report.details["fft_grid"].dump().c_str(), median(tf), t_exact / median(tf), median(cf),
                 c_exact / median(cf), max_err, 100 * max_err / max_mag, max_mag, std::sqrt(sum2 / exact.field.voxels.size()));
   }
   return 0;
+}
+
+int main(int argc, char** argv) {
+  for (int i = 1; i < argc; ++i)
+    if (argv[i][0] == '-') {   // positional arguments only
+      std::puts("Usage: bench-lddmm [LANDMARKS=5000] [REPEATS=1] [CONTROL_SPACING_SIGMA=1.414] [MAX_EVALUATIONS=30] [INTEGRATOR=ralston|rk4|euler]");
+      return std::string(argv[i]) == "--help" || std::string(argv[i]) == "-h" ? 0 : 2;
+    }
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench-lddmm: %s\n", e.what());
+    return 1;
+  }
 }

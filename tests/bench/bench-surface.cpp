@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <string>
 
 #include "reg/core/progress.hpp"
 #include "reg/core/timer.hpp"
@@ -37,7 +38,7 @@ double median(std::vector<double> v) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+int run(int argc, char** argv) {
   std::setvbuf(stdout, nullptr, _IOLBF, 0);   // figures appear as they are measured
   const int subdiv = argc > 1 ? std::atoi(argv[1]) : 6;
   const int repeats = argc > 2 ? std::atoi(argv[2]) : 5;
@@ -128,4 +129,18 @@ int main(int argc, char** argv) {
                 nr.report.details["solve_seconds"].get<double>());
   }
   return 0;
+}
+
+int main(int argc, char** argv) {
+  for (int i = 1; i < argc; ++i)
+    if (argv[i][0] == '-') {   // positional arguments only
+      std::puts("Usage: bench-surface [SUBDIVISIONS=6] [REPEATS=5] [NICP_SUBDIVISIONS=SUBDIVISIONS] [NICP_NODES]");
+      return std::string(argv[i]) == "--help" || std::string(argv[i]) == "-h" ? 0 : 2;
+    }
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench-surface: %s\n", e.what());
+    return 1;
+  }
 }
