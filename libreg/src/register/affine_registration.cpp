@@ -35,14 +35,7 @@ AffineResult AffineRegistration::run(const ImageF& fixed_in, const ImageF& movin
   Timer timer;
   const AffineParams& p = params_;
   require(p.max_iterations >= 0, "affine: max_iterations must be >= 0");
-  detail::PairSetup setup;
-  setup.metric = p.metric;
-  setup.bins = p.bins;
-  setup.clip_low_percentile = p.clip_low_percentile;
-  setup.clip_high_percentile = p.clip_high_percentile;
-  setup.levels = p.levels;
-  setup.min_level_size = p.min_level_size;
-  setup.sampling = p.sampling;
+  const detail::PairSetup setup = detail::PairSetup::from(p);
   const detail::PreparedPair pair = detail::prepare_pair(fixed_in, moving_in, mask_ ? &*mask_ : nullptr, setup, "affine");
   const Mask* mp = pair.mask_ptr();
   const auto& fpyr = pair.fixed;

@@ -113,6 +113,11 @@ struct PairSetup {
   int levels = 3;
   int min_level_size = 16;
   double sampling = 1;
+  // The shared knobs of a registration's parameters (AffineParams, FfdParams).
+  template <class Params>
+  static PairSetup from(const Params& p) {
+    return {p.metric, p.bins, p.clip_low_percentile, p.clip_high_percentile, p.levels, p.min_level_size, p.sampling};
+  }
 };
 struct PreparedPair {
   std::optional<Mask> mask;            // the fixed mask on the fixed grid, when one was given

@@ -411,14 +411,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   require(p.spacing_mm > 0 && std::isfinite(p.spacing_mm), "ffd: --spacing must be positive");
   require(p.max_iterations >= 0, "ffd: max_iterations must be >= 0");
   require(p.bending >= 0 && p.linear_elastic >= 0 && p.log_jacobian >= 0, "ffd: penalty weights must be >= 0");
-  detail::PairSetup setup;
-  setup.metric = p.metric;
-  setup.bins = p.bins;
-  setup.clip_low_percentile = p.clip_low_percentile;
-  setup.clip_high_percentile = p.clip_high_percentile;
-  setup.levels = p.levels;
-  setup.min_level_size = p.min_level_size;
-  setup.sampling = p.sampling;
+  const detail::PairSetup setup = detail::PairSetup::from(p);
   const detail::PreparedPair pair = detail::prepare_pair(fixed_in, moving_in, mask_ ? &*mask_ : nullptr, setup, "ffd");
   const Mask* mp = pair.mask_ptr();
   const auto& fpyr = pair.fixed;
