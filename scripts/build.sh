@@ -8,6 +8,9 @@ jobs="${REGFEM_JOBS:-$(nproc)}"
 launcher=()
 # Paths relative to the checkout let a second clone (CI) reuse this machine's compiler cache.
 export CCACHE_BASEDIR="$root"
+# Debug builds (the sanitizer job) put the build directory into the objects; without this a
+# fresh clone in another directory would miss the cache (only debug-info paths differ).
+export CCACHE_NOHASHDIR=true
 if command -v ccache >/dev/null; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_C_COMPILER_LAUNCHER=ccache); fi
 # shellcheck disable=SC2086
 cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release -DREGFEM_WERROR=ON "${launcher[@]}" ${REGFEM_CMAKE_ARGS:-} >/dev/null
