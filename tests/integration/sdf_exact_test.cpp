@@ -59,11 +59,15 @@ TEST(SdfExact, MeshSdfMatchesBruteForce) {
     g.size = {32, 32, 22};
     g.spacing = Vector3d(1.6, 1.6, 2.1);
     g.origin = Vector3d(-26, -25.5, -23);
+    // Default lists, and lists capped at 40 faces: then blocks split, fall back to their
+    // parent's list or, for single voxels, to pruned BVH queries; every path must be exact.
+    MeshSdfParams tiny;
+    tiny.max_block_candidates = 80;
     const MeshSdfResult res = MeshDistanceField().run(mesh, g);
-    const ImageF& f = res.distance;
-    // Both paths are exercised: block candidate lists far out, BVH queries near the surface.
-    EXPECT_GT(res.report.details["voxels_from_block_candidates"].get<long>(), 2000);
-    EXPECT_LT(res.report.details["voxels_from_block_candidates"].get<long>(), static_cast<long>(g.voxel_count()));
+    const MeshSdfResult res_tiny = MeshDistanceField(tiny).run(mesh, g);
+    EXPECT_EQ(res.report.details["voxels_from_block_candidates"].get<long>(), static_cast<long>(g.voxel_count()));
+    EXPECT_GT(res_tiny.report.details["voxels_from_block_candidates"].get<long>(), 1000);
+    EXPECT_LT(res_tiny.report.details["voxels_from_block_candidates"].get<long>(), static_cast<long>(g.voxel_count()) - 1000);
     const TriangleBvh bvh(mesh);
     double err = 0;
     int sign_wrong = 0, not_bitwise = 0;
@@ -76,11 +80,14 @@ TEST(SdfExact, MeshSdfMatchesBruteForce) {
           double d2 = std::numeric_limits<double>::infinity();
           for (const auto& t : mesh.faces)
             d2 = std::min(d2, point_triangle_distance_sq(p, mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]));
-          const float v = f.at(i, j, k);
-          err = std::max(err, std::abs(std::abs(static_cast<double>(v)) - std::sqrt(d2)));
-          // The pruned search returns the very floating-point minimum of the brute force.
-          not_bitwise += std::abs(v) != static_cast<float>(std::sqrt(d2));
-          if (d2 > 1e-8) sign_wrong += (v < 0) != (bvh.winding_number(p, 0.0) > 0.5);
+          const bool inside = d2 > 1e-8 && bvh.winding_number(p, 0.0) > 0.5;
+          for (const ImageF* f : {&res.distance, &res_tiny.distance}) {
+            const float v = f->at(i, j, k);
+            err = std::max(err, std::abs(std::abs(static_cast<double>(v)) - std::sqrt(d2)));
+            // The pruned search returns the very floating-point minimum of the brute force.
+            not_bitwise += std::abs(v) != static_cast<float>(std::sqrt(d2));
+            if (d2 > 1e-8) sign_wrong += (v < 0) != inside;
+          }
         }
     EXPECT_LE(err, 1e-5);
     EXPECT_EQ(not_bitwise, 0);

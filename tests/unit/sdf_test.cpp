@@ -120,6 +120,54 @@ TEST(PointTriangle, MatchesIndependentReferenceIncludingDegenerate) {
   EXPECT_LT(err, 1e-12);
 }
 
+// The vectorised distance over a candidate list is the scalar point–triangle distance, bit for
+// bit: a soup of random triangles (some degenerate) and points on and near their Voronoi
+// boundaries (vertices, edge lines, planes), each list entry measured in a vector lane.
+TEST(PointTriangle, VectorisedListMinimumIsBitwiseScalar) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-3, 3);
+  auto rv = [&] { return Vector3d(u(rng), u(rng), u(rng)); };
+  TriangleMesh soup;
+  for (int t = 0; t < 40; ++t) {
+    const Vector3d a = rv(), b = rv();
+    Vector3d c = rv();
+    if (t % 13 == 0) c = a + 0.4 * (b - a);   // degenerate
+    const int v0 = static_cast<int>(soup.vertices.size());
+    soup.vertices.insert(soup.vertices.end(), {a, b, c});
+    soup.faces.push_back({v0, v0 + 1, v0 + 2});
+  }
+  const TriangleBvh bvh(soup, 2);
+  const int n = static_cast<int>(soup.faces.size());
+  int mismatches = 0;
+  for (int trial = 0; trial < 4000; ++trial) {
+    // A random subset of faces (at least 9 so that vector lanes are used) ...
+    TriangleBvh::CandidateList list;
+    for (int s = 0; s < n; ++s)
+      if (list.size() < 9 || rng() % 3 == 0) list.push(s, 0, Vector3d::Zero(), -1e300 + s);   // bounds never exclude
+    // ... and a point: random, or on a vertex / an edge / a face's plane of a listed face.
+    const int f = bvh.slot_face(list.slot[rng() % list.size()]);
+    const Vector3d& a = soup.vertices[soup.faces[f][0]];
+    const Vector3d& b = soup.vertices[soup.faces[f][1]];
+    const Vector3d& c = soup.vertices[soup.faces[f][2]];
+    Vector3d p = rv();
+    switch (trial % 4) {
+      case 1: p = a + 1e-3 * rv(); break;
+      case 2: p = a + 0.37 * (b - a) + (b - a).cross(c - a).normalized() * u(rng); break;
+      case 3: p = p - (p - a).dot((b - a).cross(c - a).normalized()) * (b - a).cross(c - a).normalized(); break;
+      default: break;
+    }
+    TriangleBvh::FaceSoA faces;
+    bvh.gather(list.slot, faces);
+    double brute = std::numeric_limits<double>::infinity();
+    for (const int s : list.slot) {
+      const auto& t = soup.faces[bvh.slot_face(s)];
+      brute = std::min(brute, point_triangle_distance_sq(p, soup.vertices[t[0]], soup.vertices[t[1]], soup.vertices[t[2]]));
+    }
+    mismatches += bvh.nearest_in_list(p, list, faces, 1e-9) != brute;
+  }
+  EXPECT_EQ(mismatches, 0);
+}
+
 TEST(Shapes, ClosedAndOutward) {
   for (const TriangleMesh& m : {make_icosphere(3, 2), make_box(Vector3d(0, 0, 0), Vector3d(1, 2, 3)),
                                 make_torus(3, 1, 24, 12)}) {

@@ -151,8 +151,9 @@ struct BlockSweep {
   const TriangleBvh& bvh;
   const Geometry& grid;
   std::vector<double>& dist;
+  std::size_t max_candidates;   // of a 2³ list
   TriangleBvh::CandidateList lists[4];
-  TriangleBvh::ListBounds bounds;
+  TriangleBvh::FaceSoA faces;
   long list_voxels = 0;
   long exact_evaluations = 0;
 
@@ -165,7 +166,7 @@ struct BlockSweep {
     const double r = (grid.voxel_world(i0, j0, k0) - c).norm() * (1 + 1e-12);
     int ref = from ? -1 : bvh.nearest(c, hint_face).face;
     TriangleBvh::CandidateList& list = lists[level];
-    const std::size_t cap = s >= 8 ? 4096 : s >= 4 ? 2048 : 512;
+    const std::size_t cap = max_candidates * (s >= 8 ? 16 : s >= 4 ? 4 : 1);
     const bool ok = r > 0 && bvh.block_candidates(c, r, ref, list, cap, from, &ref);
     if (!ok) {
       if (from) {
@@ -195,17 +196,14 @@ struct BlockSweep {
   }
 
   void evaluate(int i0, int i1, int j0, int j1, int k0, int k1, const TriangleBvh::CandidateList& list) {
-    const double scale = list.max_d;
-    bvh.load_bounds(list, bounds);
+    bvh.gather(list.slot, faces);
     const Eigen::Vector3d far = grid.voxel_world(i1 - 1, j1 - 1, k1 - 1).cwiseAbs().cwiseMax(grid.voxel_world(i0, j0, k0).cwiseAbs());
     // Rounding in the bounds is far below this margin (mm); it only costs evaluations.
-    const double tol = 1e-9 * (bvh.coordinate_scale() + far.maxCoeff() + scale) + 1e-12;
+    const double tol = 1e-9 * (bvh.coordinate_scale() + far.maxCoeff() + list.max_d) + 1e-12;
     for (int k = k0; k < k1; ++k)
       for (int j = j0; j < j1; ++j)
         for (int i = i0; i < i1; ++i) {
-          long evals = 0;
-          dist[grid.linear_index(i, j, k)] = std::sqrt(bvh.nearest_in_list(grid.voxel_world(i, j, k), bounds, tol, &evals));
-          exact_evaluations += evals;
+          dist[grid.linear_index(i, j, k)] = std::sqrt(bvh.nearest_in_list(grid.voxel_world(i, j, k), list, faces, tol, &exact_evaluations));
           ++list_voxels;
         }
   }
@@ -229,6 +227,7 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
           "grid: more than 2^31 voxels are not supported");
   require(params_.winding_threshold > 0 && params_.winding_threshold < 1,
           "winding threshold must lie in (0, 1)");
+  require(params_.max_block_candidates >= 1, "max_block_candidates must be at least 1");
   const EdgeCounts edges = count_edges(mesh);
   if (params_.sign == SignMethod::Parity && edges.odd > 0)
     fail("mesh: ray parity needs a closed surface, but " + std::to_string(edges.odd) +
@@ -261,7 +260,7 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
     const long b1 = std::min(blocks, b0 + bchunk);
 #pragma omp parallel if (par) reduction(+ : list_voxels, exact_evaluations)
     {
-      BlockSweep sweep{bvh, grid, dist, {}, {}, 0, 0};
+      BlockSweep sweep{bvh, grid, dist, static_cast<std::size_t>(params_.max_block_candidates), {}, {}, 0, 0};
 #pragma omp for schedule(dynamic, 1)
       for (long b = b0; b < b1; ++b)
         sweep.process(static_cast<int>(b % bx) * B, static_cast<int>((b / bx) % by) * B,

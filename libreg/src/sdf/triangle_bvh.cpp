@@ -42,32 +42,56 @@ inline bool is_degenerate(const Eigen::Vector3d& a, const Eigen::Vector3d& b, co
   const double cross2 = ab.cross(ac).squaredNorm();
   return !(cross2 > 1e-28 * ab.squaredNorm() * ac.squaredNorm()) || cross2 == 0;
 }
-// Ericson, Real-Time Collision Detection, §5.1.5: Voronoi regions of a non-degenerate triangle.
+// Ericson, Real-Time Collision Detection, §5.1.5: Voronoi regions of a non-degenerate triangle,
+// written without branches (every region's candidate is formed, the first matching region in
+// Ericson's order is selected) so that the same function, inlined into a vectorised loop over
+// a structure of arrays, gives bitwise the scalar result: only IEEE +, −, ×, ÷ in a fixed
+// order, no contraction. The nearest point is q = (P + s E) + w (c − a).
+__attribute__((always_inline)) inline double ericson_sq(double px, double py, double pz, double ax, double ay,
+                                                        double az, double bx, double by, double bz, double cx,
+                                                        double cy, double cz, double& qx, double& qy, double& qz) {
+  const double abx = bx - ax, aby = by - ay, abz = bz - az;
+  const double acx = cx - ax, acy = cy - ay, acz = cz - az;
+  const double apx = px - ax, apy = py - ay, apz = pz - az;
+  const double bpx = px - bx, bpy = py - by, bpz = pz - bz;
+  const double cpx = px - cx, cpy = py - cy, cpz = pz - cz;
+  const double d1 = abx * apx + aby * apy + abz * apz, d2 = acx * apx + acy * apy + acz * apz;
+  const double d3 = abx * bpx + aby * bpy + abz * bpz, d4 = acx * bpx + acy * bpy + acz * bpz;
+  const double d5 = abx * cpx + aby * cpy + abz * cpz, d6 = acx * cpx + acy * cpy + acz * cpz;
+  const double vc = d1 * d4 - d3 * d2, vb = d5 * d2 - d1 * d6, va = d3 * d6 - d5 * d4;
+  const double e43 = d4 - d3, e56 = d5 - d6;
+  // Regions in Ericson's order: vertex a, vertex b, edge ab, vertex c, edge ac, edge bc, face.
+  const bool in_a = d1 <= 0 && d2 <= 0;
+  const bool in_b = !in_a && d3 >= 0 && d4 <= d3;
+  const bool in_ab = !in_a && !in_b && vc <= 0 && d1 >= 0 && d3 <= 0;
+  const bool rest = !in_a && !in_b && !in_ab;
+  const bool in_c = rest && d6 >= 0 && d5 <= d6;
+  const bool in_ac = rest && !in_c && vb <= 0 && d2 >= 0 && d6 <= 0;
+  const bool in_bc = rest && !in_c && !in_ac && va <= 0 && e43 >= 0 && e56 >= 0;
+  const bool in_face = rest && !in_c && !in_ac && !in_bc;
+  const double num = in_ab ? d1 : in_ac ? d2 : e43;
+  const double den = in_ab ? d1 - d3 : in_ac ? d2 - d6 : e43 + e56;
+  const double t = num / den;
+  const double inv = 1.0 / (va + vb + vc);
+  const double s = (in_ab || in_ac || in_bc) ? t : in_face ? vb * inv : 0.0;
+  const double w = in_face ? vc * inv : 0.0;
+  const bool at_b = in_b || in_bc;
+  const double Px = at_b ? bx : in_c ? cx : ax, Py = at_b ? by : in_c ? cy : ay, Pz = at_b ? bz : in_c ? cz : az;
+  const double Ex = in_ac ? acx : in_bc ? cx - bx : abx;
+  const double Ey = in_ac ? acy : in_bc ? cy - by : aby;
+  const double Ez = in_ac ? acz : in_bc ? cz - bz : abz;
+  qx = (Px + s * Ex) + w * acx;
+  qy = (Py + s * Ey) + w * acy;
+  qz = (Pz + s * Ez) + w * acz;
+  const double dx = px - qx, dy = py - qy, dz = pz - qz;
+  return dx * dx + dy * dy + dz * dz;
+}
 inline double ericson_sq(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
                          const Eigen::Vector3d& c, Eigen::Vector3d* closest) {
-  const Eigen::Vector3d ab = b - a, ac = c - a;
-  auto result = [&](const Eigen::Vector3d& q) {
-    if (closest) *closest = q;
-    return (p - q).squaredNorm();
-  };
-  const Eigen::Vector3d ap = p - a;
-  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
-  if (d1 <= 0 && d2 <= 0) return result(a);
-  const Eigen::Vector3d bp = p - b;
-  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
-  if (d3 >= 0 && d4 <= d3) return result(b);
-  const double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0 && d1 >= 0 && d3 <= 0) return result(a + (d1 / (d1 - d3)) * ab);
-  const Eigen::Vector3d cp = p - c;
-  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
-  if (d6 >= 0 && d5 <= d6) return result(c);
-  const double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0 && d2 >= 0 && d6 <= 0) return result(a + (d2 / (d2 - d6)) * ac);
-  const double va = d3 * d6 - d5 * d4;
-  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0)
-    return result(b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b));
-  const double denom = 1.0 / (va + vb + vc);
-  return result(a + ab * (vb * denom) + ac * (vc * denom));
+  double qx, qy, qz;
+  const double d2 = ericson_sq(p.x(), p.y(), p.z(), a.x(), a.y(), a.z(), b.x(), b.y(), b.z(), c.x(), c.y(), c.z(), qx, qy, qz);
+  if (closest) *closest = Eigen::Vector3d(qx, qy, qz);
+  return d2;
 }
 }  // namespace
 
@@ -139,24 +163,10 @@ TriangleBvh::TriangleBvh(const TriangleMesh& mesh, int leaf_size) {
     degenerate_[s] = is_degenerate(tri_[3 * s], tri_[3 * s + 1], tri_[3 * s + 2]);
   }
   for (const Eigen::Vector3d& v : mesh.vertices) coord_scale_ = std::max(coord_scale_, v.cwiseAbs().maxCoeff());
-  planes_.assign(16 * static_cast<std::size_t>(n), 0.0);   // degenerate faces: bound 0
-  for (int s = 0; s < n; ++s) {
-    if (degenerate_[s]) continue;
-    const Eigen::Vector3d* t = &tri_[3 * static_cast<std::size_t>(s)];
-    const Eigen::Vector3d nrm = (t[1] - t[0]).cross(t[2] - t[0]).normalized();
-    double* dst = &planes_[16 * static_cast<std::size_t>(s)];
-    dst[0] = nrm.x();
-    dst[1] = nrm.y();
-    dst[2] = nrm.z();
-    dst[3] = -nrm.dot(t[0]);
-    for (int e = 0; e < 3; ++e) {
-      const Eigen::Vector3d m = (t[(e + 1) % 3] - t[e]).cross(nrm).normalized();   // outward, in the plane
-      dst[4 + 4 * e] = m.x();
-      dst[5 + 4 * e] = m.y();
-      dst[6 + 4 * e] = m.z();
-      dst[7 + 4 * e] = -m.dot(t[e]);
-    }
-  }
+  vert9_.resize(9 * static_cast<std::size_t>(n));
+  for (int s = 0; s < n; ++s)
+    for (int e = 0; e < 3; ++e)
+      for (int k = 0; k < 3; ++k) vert9_[9 * static_cast<std::size_t>(s) + 3 * e + k] = tri_[3 * static_cast<std::size_t>(s) + e][k];
 }
 
 int TriangleBvh::build(int first, int count, int leaf_size, std::vector<Eigen::Vector3d>& centroids, int depth) {
@@ -262,7 +272,7 @@ TriangleBvh::Nearest TriangleBvh::nearest(const Eigen::Vector3d& p, int hint_fac
 }
 
 
-void TriangleBvh::CandidateList::bounds(const Eigen::Vector3d& p, std::vector<double>& out) const {
+std::size_t TriangleBvh::CandidateList::bounds(const Eigen::Vector3d& p, std::vector<double>& out) const {
   const std::size_t K = slot.size();
   out.resize(K);
   const double px = p.x(), py = p.y(), pz = p.z();
@@ -271,61 +281,95 @@ void TriangleBvh::CandidateList::bounds(const Eigen::Vector3d& p, std::vector<do
   const double* Y = uy.data();
   const double* Z = uz.data();
   double* L = out.data();
-#pragma omp simd
-  for (std::size_t t = 0; t < K; ++t) L[t] = A[t] + X[t] * px + Y[t] * py + Z[t] * pz;
-}
-
-void TriangleBvh::load_bounds(const CandidateList& list, ListBounds& out) const {
-  const std::size_t K = list.size();
-  out.slot = list.slot;
-  for (int k = 0; k < 20; ++k) out.c[k].resize(K);
+  double lo = std::numeric_limits<double>::infinity();
+#pragma omp simd reduction(min : lo)
   for (std::size_t t = 0; t < K; ++t) {
-    const double* src = &planes_[16 * static_cast<std::size_t>(list.slot[t])];
-    for (int k = 0; k < 16; ++k) out.c[k][t] = src[k];
-  }
-  std::copy(list.ux.begin(), list.ux.end(), out.c[16].begin());
-  std::copy(list.uy.begin(), list.uy.end(), out.c[17].begin());
-  std::copy(list.uz.begin(), list.uz.end(), out.c[18].begin());
-  std::copy(list.a.begin(), list.a.end(), out.c[19].begin());
-  out.lb2.resize(K);
-}
-
-double TriangleBvh::nearest_in_list(const Eigen::Vector3d& p, ListBounds& list, double tol, long* evaluations) const {
-  const std::size_t K = list.slot.size();
-  if (K == 0) return std::numeric_limits<double>::infinity();
-  const double px = p.x(), py = p.y(), pz = p.z();
-  const double* C[20];
-  for (int k = 0; k < 20; ++k) C[k] = list.c[k].data();
-  double* L = list.lb2.data();
-#pragma omp simd
-  for (std::size_t t = 0; t < K; ++t) {
-    const double h = C[0][t] * px + C[1][t] * py + C[2][t] * pz + C[3][t];
-    const double s0 = C[4][t] * px + C[5][t] * py + C[6][t] * pz + C[7][t];
-    const double s1 = C[8][t] * px + C[9][t] * py + C[10][t] * pz + C[11][t];
-    const double s2 = C[12][t] * px + C[13][t] * py + C[14][t] * pz + C[15][t];
-    const double s = std::max(std::max(0.0, s0), std::max(s1, s2));
-    const double l = std::max(0.0, C[16][t] * px + C[17][t] * py + C[18][t] * pz + C[19][t]);
-    L[t] = std::max(h * h + s * s, l * l);
+    L[t] = A[t] + X[t] * px + Y[t] * py + Z[t] * pz;
+    lo = L[t] < lo ? L[t] : lo;
   }
   std::size_t first = 0;
-  for (std::size_t t = 1; t < K; ++t)
-    if (L[t] < L[first]) first = t;
-  double best = tri_distance_sq(p, list.slot[first]);
-  double cut = std::sqrt(best) + tol;
-  double cut2 = cut * cut;
-  long evals = 1;
+  while (first + 1 < K && !(L[first] <= lo)) ++first;
+  return first;
+}
+
+void TriangleBvh::gather(const std::vector<int>& slots, FaceSoA& out) const {
+  const std::size_t K = slots.size();
+  for (auto& v : out.v) v.resize(K);
+  out.degenerate.resize(K);
   for (std::size_t t = 0; t < K; ++t) {
-    if (L[t] >= cut2 || t == first) continue;
-    const double e = tri_distance_sq(p, list.slot[t]);
-    ++evals;
-    if (e < best) {
-      best = e;
-      cut = std::sqrt(best) + tol;
-      cut2 = cut * cut;
-    }
+    const int s = slots[t];
+    const double* src = &vert9_[9 * static_cast<std::size_t>(s)];
+    for (int k = 0; k < 9; ++k) out.v[k][t] = src[k];
+    out.degenerate[t] = degenerate_[s];
   }
-  if (evaluations) *evaluations += evals;
+}
+
+namespace {
+// Exact squared distances (and nearest points) from p to K faces stored as structure of arrays
+// (v[0..8] = a, b, c), vectorised.
+void soa_distances(const Eigen::Vector3d& p, const double* const* v, std::size_t K, double* D, double* QX, double* QY,
+                   double* QZ) {
+  const double px = p.x(), py = p.y(), pz = p.z();
+  const double *AX = v[0], *AY = v[1], *AZ = v[2], *BX = v[3], *BY = v[4], *BZ = v[5], *CX = v[6], *CY = v[7], *CZ = v[8];
+#pragma omp simd
+  for (std::size_t t = 0; t < K; ++t)
+    D[t] = ericson_sq(px, py, pz, AX[t], AY[t], AZ[t], BX[t], BY[t], BZ[t], CX[t], CY[t], CZ[t], QX[t], QY[t], QZ[t]);
+}
+double soa_min_distance(const Eigen::Vector3d& p, const double* const* v, std::size_t K) {
+  const double px = p.x(), py = p.y(), pz = p.z();
+  const double *AX = v[0], *AY = v[1], *AZ = v[2], *BX = v[3], *BY = v[4], *BZ = v[5], *CX = v[6], *CY = v[7], *CZ = v[8];
+  double best = std::numeric_limits<double>::infinity();
+#pragma omp simd reduction(min : best)
+  for (std::size_t t = 0; t < K; ++t) {
+    double qx, qy, qz;
+    const double d2 = ericson_sq(px, py, pz, AX[t], AY[t], AZ[t], BX[t], BY[t], BZ[t], CX[t], CY[t], CZ[t], qx, qy, qz);
+    best = d2 < best ? d2 : best;
+  }
   return best;
+}
+}  // namespace
+
+double TriangleBvh::nearest_in_list(const Eigen::Vector3d& p, const CandidateList& list, const FaceSoA& faces,
+                                    double tol, long* evaluations) const {
+  const std::size_t K = list.size();
+  if (K == 0) return std::numeric_limits<double>::infinity();
+  thread_local std::vector<double> lower;
+  thread_local std::vector<int> pick;
+  thread_local FaceSoA near;
+  const std::size_t first = list.bounds(p, lower);
+  double best = tri_distance_sq(p, list.slot[first]);
+  const double cut = std::sqrt(best) + tol;
+  // The faces whose half-space bound does not exclude them, gathered for one vectorised pass.
+  pick.resize(K);
+  std::size_t n = 0;
+  for (std::size_t t = 0; t < K; ++t) {
+    pick[n] = static_cast<int>(t);
+    n += lower[t] < cut;
+  }
+  for (auto& v : near.v) v.resize(n);
+  std::size_t m = 0;
+  for (std::size_t e = 0; e < n; ++e) {
+    const std::size_t t = static_cast<std::size_t>(pick[e]);
+    if (t == first) continue;
+    if (faces.degenerate[t]) {
+      best = std::min(best, tri_distance_sq(p, list.slot[t]));
+      continue;
+    }
+    for (int k = 0; k < 9; ++k) near.v[k][m] = faces.v[k][t];
+    ++m;
+  }
+  if (evaluations) *evaluations += static_cast<long>(n + (n == 0));
+  const double* v[9];
+  for (int k = 0; k < 9; ++k) v[k] = near.v[k].data();
+  return std::min(best, soa_min_distance(p, v, m));
+}
+
+TriangleBvh::Measured TriangleBvh::measure(const Eigen::Vector3d& c, int s) const {
+  Measured e;
+  e.slot = s;
+  e.d = std::sqrt(tri_distance_sq(c, s, &e.q));
+  if (e.d > 0) e.u = (c - e.q) / e.d;
+  return e;
 }
 
 bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_face, CandidateList& out,
@@ -334,109 +378,126 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
   // Floating-point safety margin (mm): rounding in nearest points and bounds scales with the
   // coordinates; it only ever keeps more faces.
   const double tol0 = 1e-9 * (r + coord_scale_ + c.cwiseAbs().maxCoeff()) + 1e-12;
-  // Exact distance, nearest point and unit direction of a face seen from c.
-  struct Measured {
-    int slot = -1;
-    double d = 0;
-    Eigen::Vector3d q{0, 0, 0}, u{0, 0, 0};
-  };
-  auto measure = [&](int s) {
-    Measured e;
-    e.slot = s;
-    e.d = std::sqrt(tri_distance_sq(c, s, &e.q));
-    if (e.d > 0) e.u = (c - e.q) / e.d;
-    return e;
-  };
   Measured ref;
   thread_local std::vector<double> lower;
   if (from) {
-    // The nearest of the enclosing list's faces to c (exactly; the bounds skip most).
-    const std::size_t K = from->size();
-    if (K == 0) return false;
-    from->bounds(c, lower);
-    std::size_t first = 0;
-    for (std::size_t t = 1; t < K; ++t)
-      if (lower[t] < lower[first]) first = t;
-    // Any face is a valid reference; the one with the lowest bound is nearly the nearest.
-    ref = measure(from->slot[first]);
+    // The enclosing list's face with the lowest bound at c: nearly the nearest (any face is a
+    // valid reference).
+    if (from->size() == 0) return false;
+    ref = measure(c, from->slot[from->bounds(c, lower)]);
   } else {
-    ref = measure(slot_of_face_[ref_face]);
+    ref = measure(c, slot_of_face_[ref_face]);
   }
   if (ref_out) *ref_out = face_ids_[ref.slot];
-  if (!(ref.d > 1.5 * r)) return false;
   const double d_ref = ref.d;
-  const Eigen::Vector3d u_ref = ref.u;
-  const double slack = r * r / (2 * (d_ref - r));
+  const double vx = ref.u.x(), vy = ref.u.y(), vz = ref.u.z();
+  // The gradient-aware bound needs the ball well away from the reference face; without it the
+  // test below reduces to ell > plain (base = +inf).
+  const bool gradient = d_ref > 1.5 * r;
   const double tol = tol0 + 1e-9 * d_ref;
-  // Excluded when ell − d_ref − r |u − u_ref| − slack > tol (|u − u_ref| ≤ 2).
-  auto excluded = [&](double ell, double ux, double uy, double uz) {
-    const double x = ell - d_ref - slack - tol;
-    if (x <= 0) return false;
-    if (x >= 2 * r) return true;
-    const double dx = ux - u_ref.x(), dy = uy - u_ref.y(), dz = uz - u_ref.z();
-    return x * x > r * r * (dx * dx + dy * dy + dz * dz);
+  const double plain = d_ref + 2 * r + tol, r2 = r * r;
+  const double base = gradient ? d_ref + r * r / (2 * (d_ref - r)) + tol : std::numeric_limits<double>::infinity();
+  // Kept unless ell − d_ref − 2r > tol, or (gradient) ell − d_ref − r |u − u_ref| − slack > tol.
+  auto kept = [=](double ell, double ux, double uy, double uz) {
+    const double x = ell - base;
+    const double dx = ux - vx, dy = uy - vy, dz = uz - vz;
+    return (ell <= plain) & ((x <= 0) | (x * x <= r2 * (dx * dx + dy * dy + dz * dz)));
   };
-  auto keep = [&](const Measured& e) {
-    if (out.size() >= max_candidates) return false;
-    out.push(e.slot, e.d, e.u, -e.u.dot(e.q));
-    return true;
-  };
+  // Candidates that pass the cheap test are measured exactly from c, in one batch.
+  thread_local std::vector<int> pending;
+  thread_local std::vector<unsigned char> pass;
   if (from) {
-    // The enclosing half-spaces first, for the whole list at once (vectorised), then the
-    // survivors are measured exactly from c and tested again.
+    // The enclosing half-spaces first, for the whole list at once (vectorised).
     const std::size_t K = from->size();
-    thread_local std::vector<unsigned char> pass;
     pass.resize(K);
-    const double base = d_ref + slack + tol, r2 = r * r, two_r = 2 * r;
-    const double vx = u_ref.x(), vy = u_ref.y(), vz = u_ref.z();
+    pending.resize(K);
     const double* L = lower.data();
     const double* X = from->ux.data();
     const double* Y = from->uy.data();
     const double* Z = from->uz.data();
+    const int* S = from->slot.data();
     unsigned char* P = pass.data();
+    const int rs = ref.slot;
 #pragma omp simd
+    for (std::size_t t = 0; t < K; ++t) P[t] = static_cast<unsigned char>(kept(L[t], X[t], Y[t], Z[t]) & (S[t] != rs));
+    std::size_t n = 0;
     for (std::size_t t = 0; t < K; ++t) {
-      const double x = L[t] - base;
-      const double dx = X[t] - vx, dy = Y[t] - vy, dz = Z[t] - vz;
-      P[t] = static_cast<unsigned char>(x <= 0 || (x < two_r && x * x <= r2 * (dx * dx + dy * dy + dz * dz)));
+      pending[n] = S[t];
+      n += P[t];
     }
-    for (std::size_t t = 0; t < K; ++t) {
-      const int s = from->slot[t];
-      if (s == ref.slot) {
-        if (!keep(ref)) return false;
+    pending.resize(n);
+  } else {
+    pending.clear();
+    int stack[128];
+    int top = 0;
+    stack[top++] = 0;
+    while (top > 0) {
+      const int id = stack[--top];
+      const Node& n = nodes_[id];
+      const Eigen::Vector3d v = c - c.cwiseMax(n.lo).cwiseMin(n.hi);
+      const double dv = v.norm();
+      if (dv > 0 && !kept(dv, v.x() / dv, v.y() / dv, v.z() / dv)) continue;
+      if (n.count > 0) {
+        for (int s = n.first; s < n.first + n.count; ++s)
+          if (s != ref.slot) pending.push_back(s);
         continue;
       }
-      if (!P[t]) continue;   // excluded by the enclosing half-space
-      const Measured e = measure(s);
-      if (e.d > 0 && excluded(e.d, e.u.x(), e.u.y(), e.u.z())) continue;   // exact distance at c
-      if (!keep(e)) return false;
+      stack[top++] = n.right;
+      stack[top++] = id + 1;
     }
-    return true;
   }
-  int stack[128];
-  int top = 0;
-  stack[top++] = 0;
-  while (top > 0) {
-    const int id = stack[--top];
-    const Node& n = nodes_[id];
-    const Eigen::Vector3d v = c - c.cwiseMax(n.lo).cwiseMin(n.hi);
-    const double dv = v.norm();
-    if (dv > 0 && excluded(dv, v.x() / dv, v.y() / dv, v.z() / dv)) continue;
-    if (n.count > 0) {
-      for (int s = n.first; s < n.first + n.count; ++s) {
-        if (s == ref.slot) {
-          if (!keep(ref)) return false;
-          continue;
-        }
-        const Measured e = measure(s);
-        if (e.d > 0 && excluded(e.d, e.u.x(), e.u.y(), e.u.z())) continue;
-        if (!keep(e)) return false;
-      }
-      continue;
+  // Exact distances, nearest points and directions of the pending faces from c (vectorised;
+  // zero-area faces are measured one by one), then the exact test.
+  thread_local FaceSoA faces;
+  thread_local std::vector<double> buf;
+  gather(pending, faces);
+  const std::size_t K = pending.size();
+  buf.resize(8 * K);
+  double *D = buf.data(), *QX = D + K, *QY = QX + K, *QZ = QY + K, *UX = QZ + K, *UY = UX + K, *UZ = UY + K, *A = UZ + K;
+  const double* v[9];
+  for (int k = 0; k < 9; ++k) v[k] = faces.v[k].data();
+  soa_distances(c, v, K, D, QX, QY, QZ);
+  for (std::size_t t = 0; t < K; ++t)
+    if (faces.degenerate[t]) {
+      Eigen::Vector3d q;
+      D[t] = tri_distance_sq(c, pending[t], &q);
+      QX[t] = q.x();
+      QY[t] = q.y();
+      QZ[t] = q.z();
     }
-    stack[top++] = n.right;
-    stack[top++] = id + 1;
+  pass.resize(K);
+  unsigned char* P = pass.data();
+  const double cx = c.x(), cy = c.y(), cz = c.z();
+#pragma omp simd
+  for (std::size_t t = 0; t < K; ++t) {
+    const double d = std::sqrt(D[t]);
+    const double inv = d > 0 ? 1.0 / d : 0.0;
+    const double ux = (cx - QX[t]) * inv, uy = (cy - QY[t]) * inv, uz = (cz - QZ[t]) * inv;
+    D[t] = d;
+    UX[t] = ux;
+    UY[t] = uy;
+    UZ[t] = uz;
+    A[t] = -(ux * QX[t] + uy * QY[t] + uz * QZ[t]);
+    P[t] = static_cast<unsigned char>((d <= 0) | kept(d, ux, uy, uz));
   }
+  out.push(ref.slot, ref.d, ref.u, -ref.u.dot(ref.q));
+  std::size_t n = 1;
+  for (std::size_t t = 0; t < K; ++t) n += P[t];
+  if (n > max_candidates) return false;
+  out.resize(n + 1);   // the branch-free compaction below writes one entry past the last kept
+  std::size_t m = 1;
+  double max_d = out.max_d;
+  for (std::size_t t = 0; t < K; ++t) {
+    out.slot[m] = pending[t];
+    out.a[m] = A[t];
+    out.ux[m] = UX[t];
+    out.uy[m] = UY[t];
+    out.uz[m] = UZ[t];
+    max_d = P[t] ? std::max(max_d, D[t]) : max_d;
+    m += P[t];
+  }
+  out.resize(n);
+  out.max_d = max_d;
   return true;
 }
 

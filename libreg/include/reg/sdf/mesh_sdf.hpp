@@ -3,10 +3,11 @@
 //
 // Distance: exact Euclidean point–triangle distance (to floating point) at every voxel
 // centre: the minimum over all faces, with no narrow band and no propagation approximation.
-// The grid is swept in blocks of 8³ → 4³ → 2³ voxels: a block far from the surface proves
-// from one BVH pass which few faces can be nearest anywhere in its bounding ball
-// (TriangleBvh::block_candidates) and its voxels take the exact minimum over them; near the
-// surface each voxel runs its own pruned BVH query seeded with its neighbour's face.
+// The grid is swept in blocks of 8³ → 4³ → 2³ voxels: every block proves (from one BVH pass
+// for 8³ blocks, from its parent's list below) which faces can be nearest anywhere in its
+// bounding ball (TriangleBvh::block_candidates) and its voxels take the exact minimum over
+// them (vectorised). Where a list would exceed max_block_candidates a block splits or uses
+// its parent's list; a single voxel then runs a pruned BVH query.
 //
 // Sign (inside negative):
 //   Winding (default): thresholded generalised winding number w > winding_threshold (0.5)
@@ -39,6 +40,10 @@ struct MeshSdfParams {
   double winding_threshold = 0.5;  // inside where w > threshold
   double winding_beta = 2.0;       // Barill et al.'s accuracy parameter (≤ 0: exact sums)
   int leaf_size = 4;               // triangles per BVH leaf
+  // Largest candidate list of a 2³ voxel block (4³ blocks: 4×, 8³ blocks: 16×). A block whose
+  // list would be longer uses its parent's list or splits; single voxels fall back to a pruned
+  // BVH query. Only speed depends on it (tests make it tiny to exercise the fallbacks).
+  int max_block_candidates = 1024;
 };
 
 struct MeshSdfResult {

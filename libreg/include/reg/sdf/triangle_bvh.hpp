@@ -76,49 +76,54 @@ class TriangleBvh {
       uz.push_back(u.z());
       max_d = std::max(max_d, d);
     }
-    // ℓ_t(p) for every t into out (resized).
-    void bounds(const Eigen::Vector3d& p, std::vector<double>& out) const;
+    void resize(std::size_t n) {
+      slot.resize(n);
+      a.resize(n);
+      ux.resize(n);
+      uy.resize(n);
+      uz.resize(n);
+    }
+    // ℓ_t(p) for every t into out (resized); returns the first t with the lowest bound (0 if empty).
+    std::size_t bounds(const Eigen::Vector3d& p, std::vector<double>& out) const;
   };
 
   // Faces that can be nearest to some point within distance r of c (a voxel block's
   // bounding ball). With q_ref the nearest point to c of a reference face, u_ref the unit
   // vector from it to c, and for |p − c| ≤ r
   //   d_t(p) ≥ ℓ_t(p) = ℓ_t(c) + u_t·(p − c)            (supporting half-space, t convex)
-  //   d_ref(p) ≤ |p − q_ref| ≤ d_ref(c) + u_ref·(p − c) + r²/(2 (d_ref(c) − r))
+  //   d_ref(p) ≤ |p − q_ref| ≤ d_ref(c) + u_ref·(p − c) + r²/(2 (d_ref(c) − r))   (d_ref(c) > r)
+  //   d_ref(p) ≤ d_ref(c) + r                              (always)
   // face t is excluded (farther than the reference everywhere in the ball) when
+  //   ℓ_t(c) − d_ref(c) − 2r > 0, or, for d_ref(c) > 1.5 r, when
   //   ℓ_t(c) − d_ref(c) − r |u_t − u_ref| − r²/(2 (d_ref(c) − r)) > 0.
   // ℓ_t(c) is the exact distance at c or, with `from`, the bound of an enclosing ball's
-  // candidate (its half-space): then only the survivors of that cheap test are measured.
-  // Nodes are tested like faces with their boxes (convex, nearer than their faces).
+  // candidate (its half-space): then only the survivors of that cheap test are measured
+  // (vectorised, in one batch). Nodes are tested like faces with their boxes (convex, nearer
+  // than their faces).
   // Without `from`, the reference is ref_face (the nearest face to c) and the BVH is searched;
   // with `from` (the answer for a ball or block containing c and all points that matter), the
   // reference is the nearest of its faces to c and only they are tested. ref_out receives the
   // reference face. Replaces `out` with the survivors, measured from c. Returns false (out
-  // then undefined) when the ball is too close to the surface (d_ref(c) ≤ 1.5 r) or more than
-  // max_candidates faces survive: the caller then splits the ball, uses the enclosing list, or
-  // queries point by point.
+  // then undefined) when more than max_candidates faces survive: the caller then splits the
+  // ball, uses the enclosing list, or queries point by point.
   bool block_candidates(const Eigen::Vector3d& c, double r, int ref_face, CandidateList& out,
                         std::size_t max_candidates, const CandidateList* from = nullptr,
                         int* ref_out = nullptr) const;
-  // Face-intrinsic lower bound, for a block of points at a time: each non-degenerate face is
-  // the intersection of its plane (unit normal n) with the three half-planes of its edges
-  // (in-plane outward unit normals m_i), so
-  //     d_t(p)² ≥ (n·p + o)² + max(0, m_0·p + o_0, m_1·p + o_1, m_2·p + o_2)²,
-  // exact in the face and edge regions (degenerate faces: bound 0); far from a face (where
-  // the edge lines bound little in its vertex regions) the list's half-space ℓ_t(p) takes
-  // over: the bound used is the larger. ListBounds holds these planes for one candidate list
-  // (structure of arrays).
-  struct ListBounds {
-    std::vector<int> slot;
-    std::vector<double> c[20];   // n, o, m_0, o_0, m_1, o_1, m_2, o_2 (x, y, z, offset each), then u, a
-    std::vector<double> lb2;     // scratch: the bounds at the current point
+  // The faces of a list (in its order) as a structure of arrays of their vertices, for the
+  // vectorised exact distance; zero-area faces are flagged (measured as their edges).
+  struct FaceSoA {
+    std::vector<double> v[9];                // a, b, c (x, y, z each)
+    std::vector<unsigned char> degenerate;   // zero-area face
   };
-  void load_bounds(const CandidateList& list, ListBounds& out) const;
-  // The exact minimum over the list of the squared distance to p (mm²), skipping faces whose
-  // bound is at least the best exact distance found so far + tol (mm, covers rounding), so
-  // the result is the same floating-point value as the minimum over every face of the list.
-  // The list must contain a nearest face of p. evaluations counts exact distances computed.
-  double nearest_in_list(const Eigen::Vector3d& p, ListBounds& list, double tol, long* evaluations = nullptr) const;
+  void gather(const std::vector<int>& slots, FaceSoA& out) const;
+  // The exact minimum over the list (faces: gather(list.slot)) of the squared distance to p
+  // (mm²), bitwise the minimum of point_triangle_distance_sq over its faces: faces whose
+  // half-space bound ℓ_t(p) is at least the distance of the lowest-bound face + tol (mm,
+  // covers rounding) are skipped, the others measured in one vectorised pass (the same
+  // arithmetic as the scalar distance). The list must contain a nearest face of p. evaluations
+  // (if given) is increased by the number of exact distances computed.
+  double nearest_in_list(const Eigen::Vector3d& p, const CandidateList& list, const FaceSoA& faces, double tol,
+                         long* evaluations = nullptr) const;
   // Exact squared distance (mm²) from p to the face in tree slot `slot` (the same arithmetic
   // as point_triangle_distance_sq on the mesh's face slot_face(slot)).
   double slot_distance_sq(const Eigen::Vector3d& p, int slot) const;
@@ -142,6 +147,13 @@ class TriangleBvh {
     double radius = 0;            // max distance from centre to the node's vertices
   };
   double tri_distance_sq(const Eigen::Vector3d& p, int slot, Eigen::Vector3d* closest = nullptr) const;
+  // Exact distance, nearest point and unit direction (c − q)/d of a face seen from c.
+  struct Measured {
+    int slot = -1;
+    double d = 0;
+    Eigen::Vector3d q{0, 0, 0}, u{0, 0, 0};
+  };
+  Measured measure(const Eigen::Vector3d& c, int slot) const;
   int build(int first, int count, int leaf_size, std::vector<Eigen::Vector3d>& centroids, int depth);
 
   std::vector<Node> nodes_;
@@ -150,7 +162,7 @@ class TriangleBvh {
   std::vector<int> face_ids_;          // tree order -> mesh face
   std::vector<unsigned char> degenerate_;   // tree order: zero-area triangle
   std::vector<int> slot_of_face_;      // mesh face -> tree order
-  std::vector<double> planes_;         // tree order: 16 doubles, see ListBounds
+  std::vector<double> vert9_;          // tree order: a, b, c (x, y, z each), 9 doubles per face
   double coord_scale_ = 0;
 };
 
