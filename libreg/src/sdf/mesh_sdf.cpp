@@ -150,7 +150,7 @@ void parity_inside(const TriangleMesh& mesh, const Geometry& g, std::vector<unsi
 struct BlockSweep {
   const TriangleBvh& bvh;
   const Geometry& grid;
-  std::vector<double>& dist;
+  ScratchVector<double>& dist;
   std::size_t max_candidates;   // of a 2³ list
   TriangleBvh::CandidateList lists[4];
   TriangleBvh::FaceSoA faces;
@@ -196,7 +196,7 @@ struct BlockSweep {
   }
 
   void evaluate(int i0, int i1, int j0, int j1, int k0, int k1, const TriangleBvh::CandidateList& list) {
-    bvh.gather(list.slot, faces);
+    bvh.gather(list, faces);
     const Eigen::Vector3d far = grid.voxel_world(i1 - 1, j1 - 1, k1 - 1).cwiseAbs().cwiseMax(grid.voxel_world(i0, j0, k0).cwiseAbs());
     // Rounding in the bounds is far below this margin (mm); it only costs evaluations.
     const double tol = 1e-9 * (bvh.coordinate_scale() + far.maxCoeff() + list.max_d) + 1e-12;
@@ -238,7 +238,7 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
   const TriangleBvh bvh(mesh, params_.leaf_size);
   const int nx = grid.size[0], ny = grid.size[1], nz = grid.size[2];
   const std::size_t nvox = grid.voxel_count();
-  std::vector<double> dist(nvox);
+  ScratchVector<double> dist(nvox);   // every voxel is written by the sweep
 
   // 1. Exact unsigned distance, in blocks of 4³ voxels. Far from the surface one BVH pass per
   //    block proves which few faces can be nearest anywhere in it (gradient-aware exclusion,

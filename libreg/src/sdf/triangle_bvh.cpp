@@ -34,6 +34,14 @@ inline double box_distance_sq(const Eigen::Vector3d& p, const Eigen::Vector3d& l
 
 constexpr double kPi = 3.14159265358979323846;
 
+// The vectorised loops are also compiled for AVX2 and picked at run time (x86-64). No FMA: the
+// results are the same IEEE operations as the default build, bit for bit.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define REG_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define REG_SIMD_CLONES
+#endif
+
 }  // namespace
 
 namespace {
@@ -272,27 +280,31 @@ TriangleBvh::Nearest TriangleBvh::nearest(const Eigen::Vector3d& p, int hint_fac
 }
 
 
-std::size_t TriangleBvh::CandidateList::bounds(const Eigen::Vector3d& p, std::vector<double>& out) const {
-  const std::size_t K = slot.size();
-  out.resize(K);
+namespace {
+// L[t] = A[t] + (X, Y, Z)[t]·p; returns min_t L[t].
+REG_SIMD_CLONES double half_space_bounds(const Eigen::Vector3d& p, const double* A, const double* X, const double* Y,
+                                         const double* Z, std::size_t K, double* L) {
   const double px = p.x(), py = p.y(), pz = p.z();
-  const double* A = a.data();
-  const double* X = ux.data();
-  const double* Y = uy.data();
-  const double* Z = uz.data();
-  double* L = out.data();
   double lo = std::numeric_limits<double>::infinity();
 #pragma omp simd reduction(min : lo)
   for (std::size_t t = 0; t < K; ++t) {
     L[t] = A[t] + X[t] * px + Y[t] * py + Z[t] * pz;
     lo = L[t] < lo ? L[t] : lo;
   }
+  return lo;
+}
+}  // namespace
+
+std::size_t TriangleBvh::CandidateList::bounds(const Eigen::Vector3d& p, ScratchVector<double>& out) const {
+  const std::size_t K = slot.size();
+  out.resize(K);
+  const double lo = half_space_bounds(p, a.data(), ux.data(), uy.data(), uz.data(), K, out.data());
   std::size_t first = 0;
-  while (first + 1 < K && !(L[first] <= lo)) ++first;
+  while (first + 1 < K && !(out[first] <= lo)) ++first;
   return first;
 }
 
-void TriangleBvh::gather(const std::vector<int>& slots, FaceSoA& out) const {
+void TriangleBvh::gather(const ScratchVector<int>& slots, FaceSoA& out) const {
   const std::size_t K = slots.size();
   for (auto& v : out.v) v.resize(K);
   out.degenerate.resize(K);
@@ -305,9 +317,32 @@ void TriangleBvh::gather(const std::vector<int>& slots, FaceSoA& out) const {
 }
 
 namespace {
+// Rows of 9 doubles (a, b, c) into a structure of arrays.
+void gather_rows(const double* const* rows, std::size_t K, TriangleBvh::FaceSoA& out) {
+  for (auto& v : out.v) v.resize(K);
+  for (std::size_t t = 0; t < K; ++t)
+    for (int k = 0; k < 9; ++k) out.v[k][t] = rows[t][k];
+}
+}  // namespace
+
+void TriangleBvh::gather(const CandidateList& list, FaceSoA& out) const {
+  const std::size_t K = list.size();
+  if (list.v9.size() != 9 * K) {
+    gather(list.slot, out);
+    return;
+  }
+  for (auto& v : out.v) v.resize(K);
+  out.degenerate.resize(K);
+  for (std::size_t t = 0; t < K; ++t) {
+    for (int k = 0; k < 9; ++k) out.v[k][t] = list.v9[9 * t + k];
+    out.degenerate[t] = degenerate_[list.slot[t]];
+  }
+}
+
+namespace {
 // Exact squared distances (and nearest points) from p to K faces stored as structure of arrays
 // (v[0..8] = a, b, c), vectorised.
-void soa_distances(const Eigen::Vector3d& p, const double* const* v, std::size_t K, double* D, double* QX, double* QY,
+REG_SIMD_CLONES void soa_distances(const Eigen::Vector3d& p, const double* const* v, std::size_t K, double* D, double* QX, double* QY,
                    double* QZ) {
   const double px = p.x(), py = p.y(), pz = p.z();
   const double *AX = v[0], *AY = v[1], *AZ = v[2], *BX = v[3], *BY = v[4], *BZ = v[5], *CX = v[6], *CY = v[7], *CZ = v[8];
@@ -315,7 +350,7 @@ void soa_distances(const Eigen::Vector3d& p, const double* const* v, std::size_t
   for (std::size_t t = 0; t < K; ++t)
     D[t] = ericson_sq(px, py, pz, AX[t], AY[t], AZ[t], BX[t], BY[t], BZ[t], CX[t], CY[t], CZ[t], QX[t], QY[t], QZ[t]);
 }
-double soa_min_distance(const Eigen::Vector3d& p, const double* const* v, std::size_t K) {
+REG_SIMD_CLONES double soa_min_distance(const Eigen::Vector3d& p, const double* const* v, std::size_t K) {
   const double px = p.x(), py = p.y(), pz = p.z();
   const double *AX = v[0], *AY = v[1], *AZ = v[2], *BX = v[3], *BY = v[4], *BZ = v[5], *CX = v[6], *CY = v[7], *CZ = v[8];
   double best = std::numeric_limits<double>::infinity();
@@ -327,14 +362,51 @@ double soa_min_distance(const Eigen::Vector3d& p, const double* const* v, std::s
   }
   return best;
 }
+// The exclusion test of block_candidates for a ball (c, r) and its reference face (distance
+// d_ref, direction u_ref): a face with half-space bound ell and direction u at c is kept unless
+// ell − d_ref − 2r > tol or, where the gradient bound applies, ell − d_ref − r |u − u_ref| −
+// slack > tol (base = d_ref + slack + tol, +inf without it).
+struct BallTest {
+  double plain, base, r2, vx, vy, vz;
+  bool kept(double ell, double ux, double uy, double uz) const {
+    const double x = ell - base;
+    const double dx = ux - vx, dy = uy - vy, dz = uz - vz;
+    return (ell <= plain) & ((x <= 0) | (x * x <= r2 * (dx * dx + dy * dy + dz * dz)));
+  }
+};
+// P[t] = kept by the enclosing list's half-space (bound L[t], direction (X, Y, Z)[t]) and not the reference.
+REG_SIMD_CLONES void pretest(const BallTest& b, const double* L, const double* X, const double* Y, const double* Z,
+                             const int* S, int ref_slot, std::size_t K, unsigned char* P) {
+#pragma omp simd
+  for (std::size_t t = 0; t < K; ++t) P[t] = static_cast<unsigned char>(b.kept(L[t], X[t], Y[t], Z[t]) & (S[t] != ref_slot));
+}
+// From squared distances D and nearest points Q seen from c: D becomes the distance, U the unit
+// direction, A the half-space offset, P the exact test.
+REG_SIMD_CLONES void measured_test(const BallTest& b, const Eigen::Vector3d& c, std::size_t K, double* D,
+                                   const double* QX, const double* QY, const double* QZ, double* UX, double* UY,
+                                   double* UZ, double* A, unsigned char* P) {
+  const double cx = c.x(), cy = c.y(), cz = c.z();
+#pragma omp simd
+  for (std::size_t t = 0; t < K; ++t) {
+    const double d = std::sqrt(D[t]);
+    const double inv = d > 0 ? 1.0 / d : 0.0;
+    const double ux = (cx - QX[t]) * inv, uy = (cy - QY[t]) * inv, uz = (cz - QZ[t]) * inv;
+    D[t] = d;
+    UX[t] = ux;
+    UY[t] = uy;
+    UZ[t] = uz;
+    A[t] = -(ux * QX[t] + uy * QY[t] + uz * QZ[t]);
+    P[t] = static_cast<unsigned char>((d <= 0) | b.kept(d, ux, uy, uz));
+  }
+}
 }  // namespace
 
 double TriangleBvh::nearest_in_list(const Eigen::Vector3d& p, const CandidateList& list, const FaceSoA& faces,
                                     double tol, long* evaluations) const {
   const std::size_t K = list.size();
   if (K == 0) return std::numeric_limits<double>::infinity();
-  thread_local std::vector<double> lower;
-  thread_local std::vector<int> pick;
+  thread_local ScratchVector<double> lower;
+  thread_local ScratchVector<int> pick;
   thread_local FaceSoA near;
   const std::size_t first = list.bounds(p, lower);
   double best = tri_distance_sq(p, list.slot[first]);
@@ -379,14 +451,23 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
   // coordinates; it only ever keeps more faces.
   const double tol0 = 1e-9 * (r + coord_scale_ + c.cwiseAbs().maxCoeff()) + 1e-12;
   Measured ref;
-  thread_local std::vector<double> lower;
+  thread_local ScratchVector<double> lower;
+  // Vertex rows (9 doubles) of the faces: the enclosing list's copies (in cache) or the tree's.
+  const bool rows_from_list = from && from->v9.size() == 9 * from->size();
+  auto row_of = [&](std::size_t t, int s) {
+    return rows_from_list ? &from->v9[9 * t] : &vert9_[9 * static_cast<std::size_t>(s)];
+  };
+  const double* ref_row = nullptr;
   if (from) {
     // The enclosing list's face with the lowest bound at c: nearly the nearest (any face is a
     // valid reference).
     if (from->size() == 0) return false;
-    ref = measure(c, from->slot[from->bounds(c, lower)]);
+    const std::size_t first = from->bounds(c, lower);
+    ref = measure(c, from->slot[first]);
+    ref_row = row_of(first, ref.slot);
   } else {
     ref = measure(c, slot_of_face_[ref_face]);
+    ref_row = row_of(0, ref.slot);
   }
   if (ref_out) *ref_out = face_ids_[ref.slot];
   const double d_ref = ref.d;
@@ -397,37 +478,31 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
   const double tol = tol0 + 1e-9 * d_ref;
   const double plain = d_ref + 2 * r + tol, r2 = r * r;
   const double base = gradient ? d_ref + r * r / (2 * (d_ref - r)) + tol : std::numeric_limits<double>::infinity();
-  // Kept unless ell − d_ref − 2r > tol, or (gradient) ell − d_ref − r |u − u_ref| − slack > tol.
-  auto kept = [=](double ell, double ux, double uy, double uz) {
-    const double x = ell - base;
-    const double dx = ux - vx, dy = uy - vy, dz = uz - vz;
-    return (ell <= plain) & ((x <= 0) | (x * x <= r2 * (dx * dx + dy * dy + dz * dz)));
-  };
+  const BallTest test{plain, base, r2, vx, vy, vz};
   // Candidates that pass the cheap test are measured exactly from c, in one batch.
-  thread_local std::vector<int> pending;
-  thread_local std::vector<unsigned char> pass;
+  thread_local ScratchVector<int> pending;
+  thread_local ScratchVector<const double*> rows;
+  thread_local ScratchVector<unsigned char> pass;
   if (from) {
     // The enclosing half-spaces first, for the whole list at once (vectorised).
     const std::size_t K = from->size();
     pass.resize(K);
     pending.resize(K);
-    const double* L = lower.data();
-    const double* X = from->ux.data();
-    const double* Y = from->uy.data();
-    const double* Z = from->uz.data();
+    rows.resize(K);
     const int* S = from->slot.data();
-    unsigned char* P = pass.data();
-    const int rs = ref.slot;
-#pragma omp simd
-    for (std::size_t t = 0; t < K; ++t) P[t] = static_cast<unsigned char>(kept(L[t], X[t], Y[t], Z[t]) & (S[t] != rs));
+    const unsigned char* P = pass.data();
+    pretest(test, lower.data(), from->ux.data(), from->uy.data(), from->uz.data(), S, ref.slot, K, pass.data());
     std::size_t n = 0;
     for (std::size_t t = 0; t < K; ++t) {
       pending[n] = S[t];
+      rows[n] = row_of(t, S[t]);
       n += P[t];
     }
     pending.resize(n);
+    rows.resize(n);
   } else {
     pending.clear();
+    rows.clear();
     int stack[128];
     int top = 0;
     stack[top++] = 0;
@@ -436,10 +511,13 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
       const Node& n = nodes_[id];
       const Eigen::Vector3d v = c - c.cwiseMax(n.lo).cwiseMin(n.hi);
       const double dv = v.norm();
-      if (dv > 0 && !kept(dv, v.x() / dv, v.y() / dv, v.z() / dv)) continue;
+      if (dv > 0 && !test.kept(dv, v.x() / dv, v.y() / dv, v.z() / dv)) continue;
       if (n.count > 0) {
         for (int s = n.first; s < n.first + n.count; ++s)
-          if (s != ref.slot) pending.push_back(s);
+          if (s != ref.slot) {
+            pending.push_back(s);
+            rows.push_back(row_of(0, s));
+          }
         continue;
       }
       stack[top++] = n.right;
@@ -449,16 +527,16 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
   // Exact distances, nearest points and directions of the pending faces from c (vectorised;
   // zero-area faces are measured one by one), then the exact test.
   thread_local FaceSoA faces;
-  thread_local std::vector<double> buf;
-  gather(pending, faces);
+  thread_local ScratchVector<double> buf;
   const std::size_t K = pending.size();
+  gather_rows(rows.data(), K, faces);
   buf.resize(8 * K);
   double *D = buf.data(), *QX = D + K, *QY = QX + K, *QZ = QY + K, *UX = QZ + K, *UY = UX + K, *UZ = UY + K, *A = UZ + K;
   const double* v[9];
   for (int k = 0; k < 9; ++k) v[k] = faces.v[k].data();
   soa_distances(c, v, K, D, QX, QY, QZ);
   for (std::size_t t = 0; t < K; ++t)
-    if (faces.degenerate[t]) {
+    if (degenerate_[pending[t]]) {
       Eigen::Vector3d q;
       D[t] = tri_distance_sq(c, pending[t], &q);
       QX[t] = q.x();
@@ -466,21 +544,10 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
       QZ[t] = q.z();
     }
   pass.resize(K);
-  unsigned char* P = pass.data();
-  const double cx = c.x(), cy = c.y(), cz = c.z();
-#pragma omp simd
-  for (std::size_t t = 0; t < K; ++t) {
-    const double d = std::sqrt(D[t]);
-    const double inv = d > 0 ? 1.0 / d : 0.0;
-    const double ux = (cx - QX[t]) * inv, uy = (cy - QY[t]) * inv, uz = (cz - QZ[t]) * inv;
-    D[t] = d;
-    UX[t] = ux;
-    UY[t] = uy;
-    UZ[t] = uz;
-    A[t] = -(ux * QX[t] + uy * QY[t] + uz * QZ[t]);
-    P[t] = static_cast<unsigned char>((d <= 0) | kept(d, ux, uy, uz));
-  }
+  const unsigned char* P = pass.data();
+  measured_test(test, c, K, D, QX, QY, QZ, UX, UY, UZ, A, pass.data());
   out.push(ref.slot, ref.d, ref.u, -ref.u.dot(ref.q));
+  out.v9.assign(ref_row, ref_row + 9);
   std::size_t n = 1;
   for (std::size_t t = 0; t < K; ++t) n += P[t];
   if (n > max_candidates) return false;
@@ -498,6 +565,13 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
   }
   out.resize(n);
   out.max_d = max_d;
+  out.v9.resize(9 * n);
+  double* dst = out.v9.data() + 9;
+  for (std::size_t t = 0; t < K; ++t)
+    if (P[t]) {
+      std::copy(rows[t], rows[t] + 9, dst);
+      dst += 9;
+    }
   return true;
 }
 

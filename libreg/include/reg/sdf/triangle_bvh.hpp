@@ -11,11 +11,38 @@
 #include <algorithm>
 #include <cstdint>
 #include <limits>
+#include <memory>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "reg/mesh/triangle_mesh.hpp"
 
 namespace reg {
+
+// An allocator that leaves resized elements default-initialised (uninitialised for numbers), so
+// that scratch arrays resized for every block are not zero-filled each time.
+template <class T, class A = std::allocator<T>>
+class NoInitAllocator : public A {
+  using traits = std::allocator_traits<A>;
+
+ public:
+  template <class U>
+  struct rebind {
+    using other = NoInitAllocator<U, typename traits::template rebind_alloc<U>>;
+  };
+  using A::A;
+  template <class U>
+  void construct(U* p) noexcept(std::is_nothrow_default_constructible_v<U>) {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <class U, class... Args>
+  void construct(U* p, Args&&... args) {
+    traits::construct(static_cast<A&>(*this), p, std::forward<Args>(args)...);
+  }
+};
+template <class T>
+using ScratchVector = std::vector<T, NoInitAllocator<T>>;
 
 // Squared Euclidean distance (mm²) from p to the closed triangle abc; `closest` (if given)
 // receives the closest point. Degenerate (zero-area) triangles are treated as the union of
@@ -56,8 +83,9 @@ class TriangleBvh {
   // a lower bound that costs three multiply-adds and is exact to first order about c.
   // Stored as structure of arrays (the bounds of a whole list vectorise).
   struct CandidateList {
-    std::vector<int> slot;
-    std::vector<double> a, ux, uy, uz;
+    ScratchVector<int> slot;
+    ScratchVector<double> a, ux, uy, uz;
+    ScratchVector<double> v9;   // block_candidates' lists: each entry's vertices a, b, c (9 doubles)
     double max_d = 0;   // largest d (mm)
     std::size_t size() const { return slot.size(); }
     void clear() {
@@ -66,6 +94,7 @@ class TriangleBvh {
       ux.clear();
       uy.clear();
       uz.clear();
+      v9.clear();
       max_d = 0;
     }
     void push(int s, double d, const Eigen::Vector3d& u, double aa) {
@@ -84,7 +113,7 @@ class TriangleBvh {
       uz.resize(n);
     }
     // ℓ_t(p) for every t into out (resized); returns the first t with the lowest bound (0 if empty).
-    std::size_t bounds(const Eigen::Vector3d& p, std::vector<double>& out) const;
+    std::size_t bounds(const Eigen::Vector3d& p, ScratchVector<double>& out) const;
   };
 
   // Faces that can be nearest to some point within distance r of c (a voxel block's
@@ -112,10 +141,12 @@ class TriangleBvh {
   // The faces of a list (in its order) as a structure of arrays of their vertices, for the
   // vectorised exact distance; zero-area faces are flagged (measured as their edges).
   struct FaceSoA {
-    std::vector<double> v[9];                // a, b, c (x, y, z each)
-    std::vector<unsigned char> degenerate;   // zero-area face
+    ScratchVector<double> v[9];                // a, b, c (x, y, z each)
+    ScratchVector<unsigned char> degenerate;   // zero-area face
   };
-  void gather(const std::vector<int>& slots, FaceSoA& out) const;
+  void gather(const ScratchVector<int>& slots, FaceSoA& out) const;
+  // The same for a list (from its own copy of the vertices where it has one).
+  void gather(const CandidateList& list, FaceSoA& out) const;
   // The exact minimum over the list (faces: gather(list.slot)) of the squared distance to p
   // (mm²), bitwise the minimum of point_triangle_distance_sq over its faces: faces whose
   // half-space bound ℓ_t(p) is at least the distance of the lowest-bound face + tol (mm,
