@@ -503,26 +503,17 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
   } else {
     pending.clear();
     rows.clear();
-    int stack[128];
-    int top = 0;
-    stack[top++] = 0;
-    while (top > 0) {
-      const int id = stack[--top];
-      const Node& n = nodes_[id];
+    descend([&](int, const Node& n) {
       const Eigen::Vector3d v = c - c.cwiseMax(n.lo).cwiseMin(n.hi);
       const double dv = v.norm();
-      if (dv > 0 && !test.kept(dv, v.x() / dv, v.y() / dv, v.z() / dv)) continue;
-      if (n.count > 0) {
-        for (int s = n.first; s < n.first + n.count; ++s)
-          if (s != ref.slot) {
-            pending.push_back(s);
-            rows.push_back(row_of(0, s));
-          }
-        continue;
-      }
-      stack[top++] = n.right;
-      stack[top++] = id + 1;
-    }
+      if (dv > 0 && !test.kept(dv, v.x() / dv, v.y() / dv, v.z() / dv)) return false;
+      for (int s = n.first; s < n.first + n.count; ++s)   // leaves only
+        if (s != ref.slot) {
+          pending.push_back(s);
+          rows.push_back(row_of(0, s));
+        }
+      return true;
+    });
   }
   // Exact distances, nearest points and directions of the pending faces from c (vectorised;
   // zero-area faces are measured one by one), then the exact test.
@@ -577,12 +568,7 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
 
 double TriangleBvh::winding_number(const Eigen::Vector3d& p, double beta) const {
   double omega = 0;
-  int stack[128];
-  int top = 0;
-  stack[top++] = 0;
-  while (top > 0) {
-    const int id = stack[--top];
-    const Node& n = nodes_[id];
+  descend([&](int id, const Node& n) {
     const Multipole& pole = poles_[id];
     if (beta > 0) {
       const Eigen::Vector3d r = pole.centre - p;
@@ -591,17 +577,13 @@ double TriangleBvh::winding_number(const Eigen::Vector3d& p, double beta) const 
         // ∫ n·∇(1/|x−p|) expanded about the centre: dipole + first-gradient terms.
         const double r2 = dist * dist, r3 = r2 * dist;
         omega += pole.area_normal.dot(r) / r3 + pole.moment.trace() / r3 - 3.0 * r.dot(pole.moment * r) / (r3 * r2);
-        continue;
+        return false;
       }
     }
-    if (n.count > 0) {
-      for (int s = n.first; s < n.first + n.count; ++s)
-        omega += triangle_solid_angle(p, tri_[3 * s], tri_[3 * s + 1], tri_[3 * s + 2]);
-      continue;
-    }
-    stack[top++] = n.right;
-    stack[top++] = id + 1;
-  }
+    for (int s = n.first; s < n.first + n.count; ++s)   // leaves only
+      omega += triangle_solid_angle(p, tri_[3 * s], tri_[3 * s + 1], tri_[3 * s + 2]);
+    return true;
+  });
   return omega / (4.0 * kPi);
 }
 

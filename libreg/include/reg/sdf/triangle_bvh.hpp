@@ -186,6 +186,21 @@ class TriangleBvh {
   };
   Measured measure(const Eigen::Vector3d& c, int slot) const;
   int build(int first, int count, int leaf_size, std::vector<Eigen::Vector3d>& centroids, int depth);
+  // Depth-first traversal from the root: visit(id, node) handles the node (a leaf's faces too)
+  // and returns whether to go on into an inner node's children.
+  template <class Visit>
+  void descend(Visit&& visit) const {
+    int stack[128];
+    int top = 0;
+    stack[top++] = 0;
+    while (top > 0) {
+      const int id = stack[--top];
+      const Node& n = nodes_[id];
+      if (!visit(id, n) || n.count > 0) continue;
+      stack[top++] = n.right;
+      stack[top++] = id + 1;
+    }
+  }
 
   std::vector<Node> nodes_;
   std::vector<Multipole> poles_;
