@@ -1,6 +1,7 @@
 // reg-decompose: the seed paper's Table 3 — per-voxel statistics of T = T_r ∘ T_m, of the FE
 // model part T_m and of the residual registration T_r over a region of the prone image, and
 // the optimisation objective Φ_MSE = mean |T_r|² over that region.
+#include <algorithm>
 #include <cstdio>
 #include <sstream>
 
@@ -34,6 +35,10 @@ int main(int argc, char** argv) {
     const reg::LabelImage labels = reg::read_labels(labels_path);
     const reg::TransformPtr tm = reg::read_transform_chain(model);
     const reg::TransformPtr tr = reg::read_transform_chain(residual);
+    const bool any_region = std::any_of(labels.voxels.begin(), labels.voxels.end(), [&](short v) {
+      return regions.empty() ? v != 0 : std::find(regions.begin(), regions.end(), v) != regions.end();
+    });
+    if (!any_region) reg::fail_file(labels_path, "no voxel carries the requested region label(s)");
     const reg::DisplacementDecomposition d = reg::decompose_displacements(*tm, *tr, labels, regions);
     if (!table.empty()) reg::write_text_file(table, d.markdown_table());
     std::printf("phi_mse_mm2=%.6g\nvoxels=%zu\n", d.residual.mean_squared_magnitude, d.voxels);

@@ -53,7 +53,7 @@ int main(int argc, char** argv) {
           c.add(std::string(reg::kBreastAxisNames[d]) + "_curve_" + std::to_string(i), axes.curves[d][i]);
       reg::write_landmarks(curves_out, c);
     }
-    tool.note("reg-fiducials: axis lengths (mm) medial " + std::to_string(axes.lengths_mm[0]) + ", lateral " +
+    tool.note("axis lengths (mm) medial " + std::to_string(axes.lengths_mm[0]) + ", lateral " +
               std::to_string(axes.lengths_mm[1]) + ", cranial " + std::to_string(axes.lengths_mm[2]) + ", caudal " +
               std::to_string(axes.lengths_mm[3]));
     tool.report({{"surface", surface}, {"output", output}, {"fiducials", axes.fiducials.size()}, {"axes", axes.report.to_json()}});

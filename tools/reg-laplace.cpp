@@ -53,7 +53,7 @@ int main(int argc, char** argv) {
         reg::fail_file(src_path, "landmark '" + mp.names[i] + "' is " + std::to_string(snap) + " mm from the surface (--max-snap)");
       worst_snap = std::max(worst_snap, snap);
       if (!used.insert(v).second) {
-        tool.note("reg-laplace: warning: landmark '" + mp.names[i] + "' snaps to an already used vertex; skipped");
+        tool.note("warning: landmark '" + mp.names[i] + "' snaps to an already used vertex; skipped");
         continue;
       }
       control.push_back(v);
@@ -95,7 +95,7 @@ int main(int argc, char** argv) {
       r = lap.deform(targets);
     }
     reg::write_triangle_mesh(output, r.mesh);
-    tool.note("reg-laplace: " + std::to_string(control.size()) + " control, " + std::to_string(fixed.size()) +
+    tool.note(std::to_string(control.size()) + " control, " + std::to_string(fixed.size()) +
               " fixed vertices; change of Laplacian coordinates " + std::to_string(r.laplacian_change));
     tool.report({{"surface", surface}, {"output", output}, {"max_snap_mm", worst_snap}, {"laplacian", r.report.to_json()}});
   });

@@ -81,7 +81,16 @@ int main(int argc, char** argv) {
     const reg::PointSet src = reg::read_landmarks(src_path), dst = reg::read_landmarks(dst_path);
     const reg::MatchedPoints mp = reg::match_by_name(src, dst);
     if (mp.names.empty()) reg::fail_file(dst_path, "no landmark names in common with " + src_path);
-    if (mp.names.size() < src.size()) tool.note("reg-lddmm: " + std::to_string(src.size() - mp.names.size()) + " source landmarks have no target and are ignored");
+    // The fields live on the reference grid: a landmark off it would pull the flow off the grid.
+    for (std::size_t i = 0; i < mp.names.size(); ++i)
+      for (const auto& [path, p] : {std::pair{src_path, mp.a[i]}, std::pair{dst_path, mp.b[i]}})
+        if (!grid.inside_index(grid.to_index(p))) {
+          std::ostringstream o;
+          o << "landmark '" << mp.names[i] << "' at (" << p.x() << ", " << p.y() << ", " << p.z()
+            << ") mm lies outside the grid of " << reference;
+          reg::fail_file(path, o.str());
+        }
+    if (mp.names.size() < src.size()) tool.note(std::to_string(src.size() - mp.names.size()) + " source landmarks have no target and are ignored");
     std::vector<double> w(mp.names.size(), 1.0);
     if (!weights_path.empty()) {
       std::map<std::string, double> wm;
@@ -94,7 +103,7 @@ int main(int argc, char** argv) {
           ++used;
         }
       }
-      if (used < wm.size()) tool.note("reg-lddmm: " + std::to_string(wm.size() - used) + " weights name no matched landmark");
+      if (used < wm.size()) tool.note(std::to_string(wm.size() - used) + " weights name no matched landmark");
     }
     reg::LandmarkLddmmParams P;
     if (!sigma_weights.empty() && sigma_weights.size() != sigmas.size())
@@ -165,7 +174,7 @@ int main(int argc, char** argv) {
       reg::write_landmarks(out_lm, moved);
     }
     std::ostringstream o;
-    o << "reg-lddmm: " << mp.names.size() << " landmarks, mean error " << result.report.residual << " mm, max "
+    o << mp.names.size() << " landmarks, mean error " << result.report.residual << " mm, max "
       << result.report.details["max_error_mm"].get<double>() << " mm; H drift "
       << result.report.details["hamiltonian_relative_drift"].get<double>() << "; min det J " << js.min << "; "
       << (result.report.converged ? "converged" : "NOT converged") << " after " << result.report.iterations

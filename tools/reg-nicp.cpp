@@ -1,5 +1,7 @@
 // reg-nicp: optimal-step non-rigid ICP (Amberg 2007) between two surfaces.
 #include <cstdio>
+#include <iomanip>
+#include <sstream>
 
 #include "common/tool.hpp"
 #include "reg/core/error.hpp"
@@ -94,9 +96,11 @@ int main(int argc, char** argv) {
       reg::write_landmarks(out_p, ps);
       reg::write_landmarks(out_s, pt);
     }
-    tool.note("reg-nicp: mean distance " + std::to_string(r.mean_distance_mm) + " mm over " +
-              std::to_string(100 * r.valid_fraction) + "% valid correspondences, " + std::to_string(r.report.iterations) +
-              " iterations" + (r.report.converged ? "" : " (not every level converged)"));
+    std::ostringstream summary;
+    summary << std::setprecision(3) << "mean distance " << r.mean_distance_mm << " mm over " << 100 * r.valid_fraction
+            << "% valid correspondences, " << r.report.iterations << " iterations"
+            << (r.report.converged ? "" : " (not every level converged)");
+    tool.note(summary.str());
     tool.report({{"source", source}, {"target", target}, {"output", output}, {"nicp", r.report.to_json()}});
   });
 }

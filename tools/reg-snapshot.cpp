@@ -77,6 +77,9 @@ int main(int argc, char** argv) {
     if (app.count("--level")) wl.level = level;
     reg::require(std::isfinite(wl.window) && wl.window > 0, "--window must be positive");
     const Eigen::Vector3d point = at.empty() ? reg::image_centre(image.geometry) : Eigen::Vector3d(at[0], at[1], at[2]);
+    if (!image.geometry.inside_index(image.geometry.to_index(point)))
+      reg::fail_file(image_path, "--at (" + std::to_string(point.x()) + ", " + std::to_string(point.y()) + ", " +
+                                     std::to_string(point.z()) + ") mm lies outside the image");
     std::vector<reg::Plane> planes;
     if (plane_text == "all") planes = {reg::Plane::Axial, reg::Plane::Coronal, reg::Plane::Sagittal};
     else planes = {reg::parse_plane(plane_text)};

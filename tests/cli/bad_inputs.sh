@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Bad inputs across the reg- tools. Each case must give exactly one line on stderr, a
-# non-zero exit status, nothing on stdout, no output file (nor temporary file) left behind,
-# and — run a second time with an existing output file — leave that file byte-identical.
+# Bad inputs across the foundation tools (reg-warp, reg-convert, reg-info, reg-jacobian,
+# reg-invert, reg-eval, reg-compose); bad_inputs_filters.sh covers the filter tools. The
+# rule each case is held to is in lib/bad_case.bash.
 # Usage: bad_inputs.sh BIN_DIR SCRATCH_DIR SOURCE_DIR
 set -uo pipefail
 BIN=$1 S=$2 SRC=$3
@@ -16,39 +16,7 @@ cp "$D/landmarks.csv" "$O/existing.csv"
 cp "$D/tet_surface.off" "$O/existing.ply"
 cp "$D/translate.txt" "$O/existing.txt"
 
-cases=0 failures=0
-# bad NAME EXPECTED_TEXT EXT -- command with OUT where the output goes
-bad() {
-  local name=$1 expect=$2 ext=$3
-  shift 4
-  cases=$((cases + 1))
-  local round
-  for round in fresh existing; do
-    local out="$O/$name.$ext"
-    [ "$round" = existing ] && out="$O/existing.$ext"
-    local sum_before listing_before
-    sum_before=$(md5sum <"$O/existing.$ext")
-    listing_before=$(ls -A "$O" | sort)
-    local cmd=() a
-    for a in "$@"; do cmd+=("${a//OUT/$out}"); done
-    "${cmd[@]}" >"$S/stdout" 2>"$S/stderr"
-    local rc=$? problems=""
-    [ "$rc" -ne 0 ] || problems+=" exit status 0;"
-    [ "$(wc -l <"$S/stderr")" -eq 1 ] || problems+=" stderr has $(wc -l <"$S/stderr") lines;"
-    [ ! -s "$S/stdout" ] || problems+=" stdout not empty;"
-    grep -qi -- "$expect" "$S/stderr" || problems+=" stderr lacks '$expect';"
-    [ "$(ls -A "$O" | sort)" = "$listing_before" ] || problems+=" files appeared: $(comm -13 <(echo "$listing_before") <(ls -A "$O" | sort) | tr '\n' ' ');"
-    [ "$(md5sum <"$O/existing.$ext")" = "$sum_before" ] || problems+=" existing output changed;"
-    if [ -n "$problems" ]; then
-      echo "FAIL [$name/$round]:$problems"
-      sed 's/^/    stderr: /' "$S/stderr"
-      failures=$((failures + 1))
-      rm -f "$O/$name.$ext"
-      return
-    fi
-  done
-  echo "ok   [$name] $(cat "$S/stderr")"
-}
+source "$SRC/tests/cli/lib/bad_case.bash"
 
 W=$BIN/reg-warp
 bad truncated_nifti "truncated" nii.gz -- "$W" "$D/truncated.nii.gz" -t "$D/translate.txt" -o OUT
