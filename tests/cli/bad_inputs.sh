@@ -5,18 +5,9 @@
 # Usage: bad_inputs.sh BIN_DIR SCRATCH_DIR SOURCE_DIR
 set -uo pipefail
 BIN=$1 S=$2 SRC=$3
-rm -rf "$S" && mkdir -p "$S"
 source "$SRC/tests/cli/lib/python.bash"
-D=$S/in O=$S/out
-mkdir -p "$O"
-"$PY" -W ignore "$SRC/tests/cli/make_inputs.py" "$D" || { echo "FAIL: make_inputs.py"; exit 1; }
-# Existing files that failing runs must not touch, one per output extension.
-cp "$D/image.nii.gz" "$O/existing.nii.gz"
-cp "$D/landmarks.csv" "$O/existing.csv"
-cp "$D/tet_surface.off" "$O/existing.ply"
-cp "$D/translate.txt" "$O/existing.txt"
-
 source "$SRC/tests/cli/lib/bad_case.bash"
+bad_setup nii.gz csv ply txt
 
 W=$BIN/reg-warp
 bad truncated_nifti "truncated" nii.gz -- "$W" "$D/truncated.nii.gz" -t "$D/translate.txt" -o OUT

@@ -6,25 +6,14 @@
 # Usage: bad_inputs_filters.sh BIN_DIR SCRATCH_DIR SOURCE_DIR
 set -uo pipefail
 BIN=$1 S=$2 SRC=$3
-rm -rf "$S" && mkdir -p "$S"
 source "$SRC/tests/cli/lib/python.bash"
-D=$S/in O=$S/out
-mkdir -p "$O"
-"$PY" -W ignore "$SRC/tests/cli/make_inputs.py" "$D" || { echo "FAIL: make_inputs.py"; exit 1; }
-cp "$D/image.nii.gz" "$O/existing.nii.gz"
-cp "$D/landmarks.csv" "$O/existing.csv"
-cp "$D/tet_surface.off" "$O/existing.ply"
-cp "$D/translate.txt" "$O/existing.txt"
-cp "$D/translate.txt" "$O/existing.md"
-cp "$D/translate.txt" "$O/existing.vtu"
-cp "$D/translate.txt" "$O/existing.png"
+source "$SRC/tests/cli/lib/bad_case.bash"
+bad_setup nii.gz csv ply txt md vtu png
 printf 'name,x,y,z\nnipple,0,0,0\nnipple,0,0,0\n' > "$D/duplicate_names.csv"
 printf 'name,weight\nnipple,-3\n' > "$D/negative_weight.csv"
 printf 'name,x,y,z\nsomething_else,1,2,3\n' > "$D/other_names.csv"
 printf 'ply\nformat ascii 1.0\nelement vertex 3\n' > "$D/truncated.ply"
 : > "$D/empty.off"
-
-source "$SRC/tests/cli/lib/bad_case.bash"
 Q=--quiet
 
 # Distance fields and surfaces.

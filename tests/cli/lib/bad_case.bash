@@ -3,9 +3,18 @@
 # input: exactly one line on stderr containing EXPECTED_TEXT, a non-zero exit status,
 # nothing on stdout, no file (nor temporary file) appearing in $O, and the existing
 # output file byte-identical afterwards.
-# Needs: S (scratch dir), O (output dir holding existing.<ext> for every ext used).
-# Usage: bad NAME EXPECTED_TEXT EXT -- command ... with OUT where the output path goes
+# Usage: bad_setup EXT ...   (after BIN, S, SRC and PY are set) makes the inputs of
+#        make_inputs.py in D=$S/in and, in O=$S/out, one existing.<EXT> per extension;
+#        bad NAME EXPECTED_TEXT EXT -- command ... with OUT where the output path goes.
 cases=0 failures=0
+bad_setup() {
+  rm -rf "$S" && mkdir -p "$S"
+  D=$S/in O=$S/out
+  mkdir -p "$O"
+  "$PY" -W ignore "$SRC/tests/cli/make_inputs.py" "$D" || { echo "FAIL: make_inputs.py"; exit 1; }
+  local ext
+  for ext in "$@"; do cp "$D/image.nii.gz" "$O/existing.$ext"; done
+}
 bad() {
   local name=$1 expect=$2 ext=$3
   shift 4
