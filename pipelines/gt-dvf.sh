@@ -181,7 +181,7 @@ for row in "${attempt_settings[@]}"; do
   t0=$SECONDS
   # shellcheck disable=SC2086
   T reg-lddmm "${Q[@]}" --reference sdf_p.nii.gz --source-landmarks src.csv --target-landmarks dst.csv --weights weights.csv \
-    --sigma $sig --time-steps "$steps" --iterations "$iters" --control-points "$control" "${supine_mask_args[@]}" \
+    --sigma $sig --time-steps "$steps" --iterations "$iters" --control-points "$control" "${supine_mask_args[@]}" --allow-outside \
     --output-forward "u_full_$k.nii.gz" --output-detj "detj_$k.nii.gz" --report "lddmm_$k.json"
   # Zero outside the prone volume after the flow (det J of the map itself, inside the volume).
   jrange=$("$PY" "$here/dvf_tools.py" zero-outside "u_full_$k.nii.gz" mask_p.nii.gz "u_gt_$k.nii.gz" --detj "detj_$k.nii.gz")

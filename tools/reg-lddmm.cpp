@@ -46,7 +46,7 @@ int main(int argc, char** argv) {
   double image_weight = 1.0, regularity = 0.01, control_spacing = 0, tolerance = 1e-7, fft_spacing = 0.25,
          mask_smoothing = 3.0;
   int steps = 10, iterations = 200;
-  bool zero_outside_source = false;
+  bool zero_outside_source = false, allow_outside = false;
   tool.app.add_option("--reference", reference, "Grid of the output fields (NIfTI image; only its geometry is used)")->required();
   tool.app.add_option("--source-landmarks", src_path, "Source (prone) landmarks, CSV name,x,y,z mm")->required();
   tool.app.add_option("--target-landmarks", dst_path, "Target (supine) landmarks, CSV name,x,y,z mm")->required();
@@ -74,6 +74,8 @@ int main(int argc, char** argv) {
   tool.app.add_option("--output-landmarks", out_lm, "Source landmarks after shooting, CSV");
   tool.app.add_option("--zero-outside", zero_mask, "Zero the forward field outside this (prone) mask (learning-grid convention)");
   tool.app.add_flag("--zero-outside-source-mask", zero_outside_source, "Zero the forward field outside --source-mask");
+  tool.app.add_flag("--allow-outside", allow_outside,
+                    "Accept landmarks off the --reference grid (e.g. fixed chest-wall points beyond the field of view)");
   return tool.run(argc, argv, [&] {
     for (const auto& p : {out_fwd, out_bwd, out_detj, out_lm})
       if (!p.empty()) reg::require_writable(p);
@@ -82,12 +84,12 @@ int main(int argc, char** argv) {
     const reg::MatchedPoints mp = reg::match_by_name(src, dst);
     if (mp.names.empty()) reg::fail_file(dst_path, "no landmark names in common with " + src_path);
     // The fields live on the reference grid: a landmark off it would pull the flow off the grid.
-    for (std::size_t i = 0; i < mp.names.size(); ++i)
+    for (std::size_t i = 0; i < mp.names.size() && !allow_outside; ++i)
       for (const auto& [path, p] : {std::pair{src_path, mp.a[i]}, std::pair{dst_path, mp.b[i]}})
         if (!grid.inside_index(grid.to_index(p))) {
           std::ostringstream o;
           o << "landmark '" << mp.names[i] << "' at (" << p.x() << ", " << p.y() << ", " << p.z()
-            << ") mm lies outside the grid of " << reference;
+            << ") mm lies outside the grid of " << reference << " (--allow-outside accepts it)";
           reg::fail_file(path, o.str());
         }
     if (mp.names.size() < src.size()) tool.note(std::to_string(src.size() - mp.names.size()) + " source landmarks have no target and are ignored");
