@@ -65,7 +65,7 @@ TEST(SdfExact, MeshSdfMatchesBruteForce) {
     tiny.max_block_candidates = 80;
     const MeshSdfResult res = MeshDistanceField().run(mesh, g);
     const MeshSdfResult res_tiny = MeshDistanceField(tiny).run(mesh, g);
-    EXPECT_EQ(res.report.details["voxels_from_block_candidates"].get<long>(), static_cast<long>(g.voxel_count()));
+    EXPECT_GT(res.report.details["voxels_from_block_candidates"].get<long>(), static_cast<long>(g.voxel_count() * 9 / 10));
     EXPECT_GT(res_tiny.report.details["voxels_from_block_candidates"].get<long>(), 1000);
     EXPECT_LT(res_tiny.report.details["voxels_from_block_candidates"].get<long>(), static_cast<long>(g.voxel_count()) - 1000);
     const TriangleBvh bvh(mesh);

@@ -171,6 +171,8 @@ TriangleBvh::TriangleBvh(const TriangleMesh& mesh, int leaf_size) {
     degenerate_[s] = is_degenerate(tri_[3 * s], tri_[3 * s + 1], tri_[3 * s + 2]);
   }
   for (const Eigen::Vector3d& v : mesh.vertices) coord_scale_ = std::max(coord_scale_, v.cwiseAbs().maxCoeff());
+  for (int s = 0; s < n; ++s)
+    for (int e = 0; e < 3; ++e) mean_edge_ += (tri_[3 * s + (e + 1) % 3] - tri_[3 * s + e]).norm() / (3.0 * n);
   vert9_.resize(9 * static_cast<std::size_t>(n));
   for (int s = 0; s < n; ++s)
     for (int e = 0; e < 3; ++e)
@@ -475,6 +477,9 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
   // The gradient-aware bound needs the ball well away from the reference face; without it the
   // test below reduces to ell > plain (base = +inf).
   const bool gradient = d_ref > 1.5 * r;
+  // Without it, a ball much larger than the faces would collect too many of them: the caller
+  // does better splitting it.
+  if (!gradient && r > 4 * mean_edge_) return false;
   const double tol = tol0 + 1e-9 * d_ref;
   const double plain = d_ref + 2 * r + tol, r2 = r * r;
   const double base = gradient ? d_ref + r * r / (2 * (d_ref - r)) + tol : std::numeric_limits<double>::infinity();

@@ -133,8 +133,9 @@ class TriangleBvh {
   // with `from` (the answer for a ball or block containing c and all points that matter), the
   // reference is the nearest of its faces to c and only they are tested. ref_out receives the
   // reference face. Replaces `out` with the survivors, measured from c. Returns false (out
-  // then undefined) when more than max_candidates faces survive: the caller then splits the
-  // ball, uses the enclosing list, or queries point by point.
+  // then undefined) when more than max_candidates faces survive, or when d_ref(c) ≤ 1.5 r and
+  // r exceeds 4 mean edge lengths (the plain bound would keep too many faces): the caller
+  // then splits the ball, uses the enclosing list, or queries point by point.
   bool block_candidates(const Eigen::Vector3d& c, double r, int ref_face, CandidateList& out,
                         std::size_t max_candidates, const CandidateList* from = nullptr,
                         int* ref_out = nullptr) const;
@@ -210,6 +211,7 @@ class TriangleBvh {
   std::vector<int> slot_of_face_;      // mesh face -> tree order
   std::vector<double> vert9_;          // tree order: a, b, c (x, y, z each), 9 doubles per face
   double coord_scale_ = 0;
+  double mean_edge_ = 0;               // mean edge length (mm)
 };
 
 }  // namespace reg
