@@ -142,11 +142,12 @@ void parity_inside(const TriangleMesh& mesh, const Geometry& g, std::vector<unsi
 }
 
 // Exact distances on one block of voxels (size 8, 4 or 2 per axis), recursively. A block whose
-// bounding ball is provably served by a few faces (TriangleBvh::block_candidates: from the BVH
-// for 8³ blocks, from the enclosing block's list below) hands the list to its 8 children; 2³
-// blocks give every voxel the exact minimum over their list (TriangleBvh::nearest_in_list:
-// half-space bounds skip the faces that cannot win). A block too close to the surface for its
-// own list uses its parent's list, or, with none, one pruned BVH query per voxel.
+// bounding ball is provably served by a list of faces (TriangleBvh::block_candidates: from the
+// BVH for 8³ blocks, from the enclosing block's list below) hands the list to its 8 children;
+// 2³ blocks give every voxel the exact minimum over their list (TriangleBvh::nearest_in_list:
+// half-space bounds skip the faces that cannot win, the rest are measured vectorised). A block
+// whose list would be too long uses its parent's list or splits; a single voxel then runs one
+// pruned BVH query.
 struct BlockSweep {
   const TriangleBvh& bvh;
   const Geometry& grid;
@@ -240,11 +241,9 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
   const std::size_t nvox = grid.voxel_count();
   ScratchVector<double> dist(nvox);   // every voxel is written by the sweep
 
-  // 1. Exact unsigned distance, in blocks of 4³ voxels. Far from the surface one BVH pass per
-  //    block proves which few faces can be nearest anywhere in it (gradient-aware exclusion,
-  //    see TriangleBvh::block_candidates) and every voxel takes the exact minimum over those;
-  //    near the surface each voxel gets its own pruned query, seeded with the previous
-  //    voxel's face. Blocks are independent, so the result does not depend on the threads.
+  // 1. Exact unsigned distance, in blocks of 8³ → 4³ → 2³ voxels (BlockSweep): every voxel takes
+  //    the exact minimum over a list of faces proven to contain its nearest one. Blocks are
+  //    independent, so the result does not depend on the threads.
   const long rows = static_cast<long>(ny) * nz;
   const double sign_share = params_.sign == SignMethod::None ? 0.0 : 0.3;
   // Few parallel regions, and none for small grids: on a loaded machine every region's
