@@ -4,6 +4,7 @@
 #include <memory>
 
 #include "common/tool.hpp"
+#include "register_options.hpp"
 #include "reg/core/error.hpp"
 #include "reg/io/landmark_io.hpp"
 #include "reg/io/nifti_io.hpp"
@@ -21,7 +22,7 @@ int main(int argc, char** argv) {
                      "registered image is W(x) = M(T(x)).",
                      "reg-affine --fixed supine.nii.gz --moving prone.nii.gz --output-transform A.tfm "
                      "--landmarks-fixed sternum_supine.csv --landmarks-moving sternum_prone.csv --report affine.json");
-  std::string fixed_path, moving_path, out_path, lm_fixed, lm_moving, mask_path, image_out, metric = "nmi",
+  std::string fixed_path, moving_path, out_path, lm_fixed, lm_moving, mask_path, image_out,
                                                                                            lm_model = "rigid";
   bool rigid = false, landmarks_only = false;
   reg::AffineParams p;
@@ -37,9 +38,9 @@ int main(int argc, char** argv) {
   tool.app.add_flag("--landmarks-only", landmarks_only, "Write the landmark fit without intensity registration");
   tool.app.add_option("--fixed-mask", mask_path, "Only fixed voxels inside this mask drive the registration");
   tool.app.add_option("--output-image", image_out, "Also write the registered moving image W on the fixed grid");
-  tool.app.add_option("--metric", metric, "Similarity: nmi|ssd|ncc")->capture_default_str()->check(CLI::IsMember({"nmi", "ssd", "ncc"}));
+  regtool::SimilarityOptions similarity;
+  similarity.add(tool.app, p);
   tool.app.add_option("--levels", p.levels, "Pyramid levels")->capture_default_str()->check(CLI::Range(1, 8));
-  tool.app.add_option("--bins", p.bins, "NMI histogram bins")->capture_default_str()->check(CLI::Range(8, 1024));
   tool.app.add_option("--max-iterations", p.max_iterations, "CG iterations per level")->capture_default_str()->check(CLI::NonNegativeNumber);
   tool.app.add_option("--sampling", p.sampling, "Fraction (0,1] of fixed voxels used")->capture_default_str()->check(CLI::Range(1e-6, 1.0));
   return tool.run(argc, argv, [&] {
@@ -64,7 +65,7 @@ int main(int argc, char** argv) {
     reg::AffineTransform result = init;
     if (!landmarks_only) {
       p.rigid = rigid;
-      p.metric = reg::parse_similarity_metric(metric);
+      similarity.apply(p);
       reg::AffineRegistration reg(p);
       reg.initial(init);
       reg::Mask mask;

@@ -4,6 +4,7 @@
 #include <memory>
 
 #include "common/tool.hpp"
+#include "register_options.hpp"
 #include "reg/core/error.hpp"
 #include "reg/io/atomic_file.hpp"
 #include "reg/io/nifti_io.hpp"
@@ -23,7 +24,7 @@ int main(int argc, char** argv) {
       "grid; the initial transform is not included).",
       "reg-ffd --fixed supine.nii.gz --moving sim_supine.nii.gz --init A.tfm --fixed-mask breast.nii.gz "
       "--output-field U.nii.gz --spacing 10 --levels 3 --report ffd.json");
-  std::string fixed_path, moving_path, field_out, image_out, transform_out, init_path, mask_path, metric = "nmi";
+  std::string fixed_path, moving_path, field_out, image_out, transform_out, init_path, mask_path;
   bool no_folding = false;
   reg::FfdParams p;
   tool.app.add_option("--fixed", fixed_path, "Fixed (reference) image, NIfTI")->required();
@@ -33,10 +34,10 @@ int main(int argc, char** argv) {
   tool.app.add_option("--output-transform", transform_out, "Also write the control lattice coefficients (NIfTI)");
   tool.app.add_option("--init", init_path, "Initial transform fixed → moving (.tfm/.txt/.mat affine or a field)");
   tool.app.add_option("--fixed-mask", mask_path, "Only fixed voxels inside this mask drive the registration");
-  tool.app.add_option("--metric", metric, "Similarity: nmi|ssd|ncc")->capture_default_str()->check(CLI::IsMember({"nmi", "ssd", "ncc"}));
+  regtool::SimilarityOptions similarity;
+  similarity.add(tool.app, p);
   tool.app.add_option("--spacing", p.spacing_mm, "Final control-point spacing (mm)")->capture_default_str()->check(CLI::PositiveNumber);
   tool.app.add_option("--levels", p.levels, "Pyramid/lattice levels")->capture_default_str()->check(CLI::Range(1, 8));
-  tool.app.add_option("--bins", p.bins, "NMI histogram bins")->capture_default_str()->check(CLI::Range(8, 1024));
   tool.app.add_option("--bending", p.bending, "Bending-energy weight in mm² (default: by metric, nmi 300, ncc 10, ssd 3)")
       ->check(CLI::NonNegativeNumber);
   tool.app.add_option("--linear-elastic", p.linear_elastic, "Linear-elastic weight")->capture_default_str()->check(CLI::NonNegativeNumber);
@@ -54,7 +55,7 @@ int main(int argc, char** argv) {
     if (!transform_out.empty()) reg::require_writable(transform_out);
     const reg::ImageF fixed = reg::read_image(fixed_path);
     const reg::ImageF moving = reg::read_image(moving_path);
-    p.metric = reg::parse_similarity_metric(metric);
+    similarity.apply(p);
     p.correct_folding = !no_folding;
     reg::FfdRegistration ffd(p);
     if (!init_path.empty()) ffd.initial(reg::read_transform(init_path));

@@ -1,9 +1,10 @@
 // bench-ffd: image pairs with a known answer for tests/bench/ffd.sh, and the evaluation of any
 // tool's displacement field against it (so regfem, elastix and plastimatch are scored alike).
 //
-//   bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N]
+//   bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N] [--noise SIGMA]
 //       writes DIR/fixed.nii.gz (the phantom under a known prone→supine-like warp),
 //       DIR/moving.nii.gz (the prone phantom; non-monotonically remapped with --multimodal),
+//       --noise sets the phantom's Rician noise sigma (default 10; 0: noise-free);
 //       DIR/u_true.nii.gz (F(x) = M(x + u_true(x)), mm RAS+), DIR/breast.nii.gz (the
 //       evaluation mask: breast tissue of the fixed image) and DIR/body.nii.gz.
 //   bench-ffd evaluate DIR FIELD [--lps]
@@ -26,10 +27,11 @@ namespace {
 
 float remap(float v) { return static_cast<float>((v - 450.0) * (v - 450.0) / 200.0); }  // non-monotonic
 
-int prepare(const std::string& dir, double voxel, double amplitude, bool multimodal, int seed) {
+int prepare(const std::string& dir, double voxel, double amplitude, bool multimodal, int seed, double noise) {
   reg::BreastPhantomParams pp;
   pp.voxel_size_mm = {voxel, voxel, 2.5};
   pp.seed = static_cast<std::uint64_t>(seed);
+  pp.noise_sigma = noise;
   const reg::BreastPhantom ph = reg::generate_breast_phantom(pp, reg::null_progress());
   reg::KnownWarpParams wp;
   wp.amplitude_mm = amplitude;
@@ -89,19 +91,21 @@ int main(int argc, char** argv) {
       double voxel = 1.368, amplitude = 10;
       bool multimodal = false;
       int seed = 1;
+      double noise = reg::BreastPhantomParams{}.noise_sigma;
       for (int i = 3; i < argc; ++i) {
         const std::string a = argv[i];
         if (a == "--voxel" && i + 1 < argc) voxel = std::atof(argv[++i]);
         else if (a == "--amplitude" && i + 1 < argc) amplitude = std::atof(argv[++i]);
         else if (a == "--seed" && i + 1 < argc) seed = std::atoi(argv[++i]);
+        else if (a == "--noise" && i + 1 < argc) noise = std::atof(argv[++i]);
         else if (a == "--multimodal") multimodal = true;
         else reg::fail("unknown option " + a);
       }
-      return prepare(argv[2], voxel, amplitude, multimodal, seed);
+      return prepare(argv[2], voxel, amplitude, multimodal, seed, noise);
     }
     if (argc >= 4 && std::string(argv[1]) == "evaluate")
       return evaluate(argv[2], argv[3], argc > 4 && std::string(argv[4]) == "--lps");
-    std::fprintf(stderr, "usage: bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N]\n"
+    std::fprintf(stderr, "usage: bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N] [--noise SIGMA]\n"
                          "       bench-ffd evaluate DIR FIELD [--lps]\n");
     return 2;
   } catch (const std::exception& e) {

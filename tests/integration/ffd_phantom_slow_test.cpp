@@ -74,15 +74,19 @@ TEST(FfdPhantom, RecoversTheKnownWarpInsideTheBreast) {
   std::printf("mono-modal: RMSE %.3f mm (max %.3f, before %.3f) in %.1f s, det J min %.3f\n", e.rmse, e.max, e.before,
               r.report.seconds, r.report.details["jacobian_min"].get<double>());
   EXPECT_LE(e.rmse, 0.3);   // issue 4's acceptance
-  EXPECT_LE(e.rmse, 0.2);   // regression guard: measured 0.14-0.15 mm
+  EXPECT_LE(e.rmse, 0.09);  // regression guard: measured 0.059 mm (cubic sampling; 0.142 trilinear)
   EXPECT_GT(r.report.details["jacobian_min"].get<double>(), 0);
   EXPECT_EQ(r.report.details["folded_fraction"].get<double>(), 0);
 }
 
 // Issue 4 asks for a multimodal RMSE within 1.5x of the mono-modal one. Measured (defaults,
-// 2 x 2 x 2.5 mm phantom): 0.26 mm vs 0.14 mm, 1.8-1.9x — the 1.5x target is not met; the
-// remap (v − 450)²/200 amplifies the moving image's noise ~3.5x in fat and turns partial-volume
-// edges non-monotonic. This test holds what is met (the seed's 0.3 mm bar, no folding, ≤ 2.1x).
+// 2 x 2 x 2.5 mm phantom, cubic sampling): 0.155 mm vs 0.059 mm, 2.6x — not met (trilinear
+// sampling: 0.265 vs 0.142 mm, 1.9x; cubic sampling improved both, the mono-modal run most).
+// The error is a bias of NMI on this pair, not the optimiser: started from the true field with
+// no regularisation, the FFD drifts to 0.21 mm with a higher NMI than the truth's (mono-modal:
+// stays at 0.00 mm). This test holds what is met (the seed's 0.3 mm bar, the measured 0.155 mm
+// with a margin, no folding); DISABLED_MultiModalWithinOneAndAHalfTimesMonoModal below is the
+// 1.5x acceptance itself (run with --gtest_also_run_disabled_tests).
 TEST(FfdPhantom, MultiModalWithANonMonotonicRemap) {
   const auto& f = fixture();
   ImageF moving = f.phantom.image;
@@ -94,8 +98,22 @@ TEST(FfdPhantom, MultiModalWithANonMonotonicRemap) {
   std::printf("multi-modal: RMSE %.3f mm (max %.3f) in %.1f s: %.2fx mono-modal\n", e.rmse, e.max, r.report.seconds,
               e.rmse / mono_rmse);
   EXPECT_LE(e.rmse, 0.3);
-  EXPECT_LE(e.rmse, 2.1 * mono_rmse);
+  EXPECT_LE(e.rmse, 0.19);              // regression guard: measured 0.155 mm (0.265 trilinear)
+  EXPECT_LE(e.rmse, 3.0 * mono_rmse);   // regression guard: measured 2.6x
   EXPECT_GT(r.report.details["jacobian_min"].get<double>(), 0);
+}
+
+// Issue 4's multimodal acceptance (not met, see above): disabled so that CI stays green while
+// the measured ratio is 2.6x; it fails until the multi-modal run reaches 1.5x the mono-modal one.
+TEST(FfdPhantom, DISABLED_MultiModalWithinOneAndAHalfTimesMonoModal) {
+  const auto& f = fixture();
+  ImageF moving = f.phantom.image;
+  for (float& v : moving.voxels) v = static_cast<float>((v - 450.0) * (v - 450.0) / 200.0);
+  const double multi = breast_error(FfdRegistration().run(f.warped.image, moving, null_progress()).transform, f.warped).rmse;
+  const double mono =
+      breast_error(FfdRegistration().run(f.warped.image, f.phantom.image, null_progress()).transform, f.warped).rmse;
+  std::printf("multi-modal %.3f mm, mono-modal %.3f mm: %.2fx\n", multi, mono, multi / mono);
+  EXPECT_LE(multi, 1.5 * mono);
 }
 
 TEST(AffinePhantom, RecoversAKnownTwelveParameterAffine) {

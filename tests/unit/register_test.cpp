@@ -15,6 +15,9 @@
 #include "reg/register/bspline_transform.hpp"
 #include "reg/register/ffd_registration.hpp"
 #include "reg/register/landmark_align.hpp"
+#include "reg/phantom/breast_phantom.hpp"
+#include "reg/phantom/known_warp.hpp"
+#include "small_phantom.hpp"
 
 using namespace reg;
 
@@ -178,7 +181,10 @@ TEST(Metric, NmiGradientMatchesFiniteDifferences) {
     if (pos[s][1] > 18.5f) pos[s][1] = 18.5f;
     if (pos[s][2] > 18.5f) pos[s][2] = 18.5f;
   }
+  for (MovingInterpolation interp : {MovingInterpolation::Linear, MovingInterpolation::Cubic})
   for (detail::MetricKind kind : {detail::MetricKind::NMI, detail::MetricKind::SSD, detail::MetricKind::NCC}) {
+    S.interpolation = interp;
+    if (interp == MovingInterpolation::Cubic) detail::cubic_moving(m, S.moving, S.moving_bad);
     detail::Metric metric(kind, 32);
     metric.evaluate(S, pos, &grad);
     // Directional derivative along a uniform shift of all samples in x vs finite differences.
@@ -191,8 +197,44 @@ TEST(Metric, NmiGradientMatchesFiniteDifferences) {
     for (auto& q : shifted) q[0] -= 2 * h;
     const double em = metric.evaluate(S, shifted, nullptr).value;
     const double fd = (ep - em) / (2 * h);
-    EXPECT_NEAR(analytic, fd, 0.05 * std::abs(fd) + 1e-6) << "metric " << static_cast<int>(kind);
+    EXPECT_NEAR(analytic, fd, 0.05 * std::abs(fd) + 1e-6) << "metric " << static_cast<int>(kind) << " "
+                                                          << interpolation_name(interp);
   }
+  // At identity every sample sits on a voxel centre. Cubic sampling is exact there (interpolating
+  // spline) and smooth across: the one-sided difference quotients of the SSD under a uniform
+  // shift agree, and the analytic gradient matches them. Trilinear sampling has a kink there:
+  // its quotients differ, and its gradient is the forward one (the NMI stall's cause).
+  std::vector<Eigen::Vector3f> at(S.voxel.size());
+  for (std::size_t q = 0; q < at.size(); ++q) {
+    const int v = S.voxel[q];
+    at[q] = Eigen::Vector3f(std::min(v % 20, 18), (v / 20) % 20, v / 400);
+  }
+  double kink[2] = {0, 0};
+  for (MovingInterpolation interp : {MovingInterpolation::Linear, MovingInterpolation::Cubic}) {
+    S.interpolation = interp;
+    if (interp == MovingInterpolation::Cubic)
+      detail::cubic_moving(m, S.moving, S.moving_bad);
+    else
+      S.moving = m;
+    detail::Metric ssd(detail::MetricKind::SSD, 32);  // no histogram quantisation or clamping
+    auto e = [&](float dx) {
+      auto p = at;
+      for (auto& q : p) q[0] += dx;
+      return ssd.evaluate(S, p, nullptr).value;
+    };
+    const float h = 2e-3f;  // the cubic quotients differ by ~h·E'', the linear ones by the kink
+    const double forward = (e(h) - e(0)) / h, backward = (e(0) - e(-h)) / h;
+    kink[interp == MovingInterpolation::Cubic] = std::abs(forward - backward) / (std::abs(forward) + std::abs(backward));
+    if (interp == MovingInterpolation::Cubic) {
+      ssd.evaluate(S, at, &grad);
+      double analytic = 0;
+      for (const auto& gv : grad) analytic += gv[0];
+      EXPECT_NEAR(analytic, 0.5 * (forward + backward), 0.05 * std::abs(forward) + 1e-6);
+    }
+  }
+  std::printf("one-sided quotient mismatch at the voxel centres: linear %.4f, cubic %.5f\n", kink[0], kink[1]);
+  EXPECT_LT(kink[1], 0.01) << "cubic: one-sided quotients differ";
+  EXPECT_GT(kink[0], 5 * kink[1]) << "linear " << kink[0] << " cubic " << kink[1];
 }
 
 // ---- landmarks --------------------------------------------------------------------------
@@ -543,4 +585,51 @@ TEST(FfdRegistration, OneVoxelThickImage) {
       ++n;
     }
   EXPECT_LT(std::sqrt(ss / n), 0.3 * shift.norm());
+}
+
+// The NMI stall of noise-free pairs (docs/mri2mri.md: "NMI makes no step at all" on FE-warped
+// phantom pairs). Root cause: with trilinear sampling of the moving image the metric has a kink
+// wherever a sample crosses a voxel centre, and at identity every sample of a pair on one grid
+// sits on one; the trilinear gradient there is one-sided (a forward difference whatever the
+// direction of motion), so the CG direction is often not a descent direction and the line
+// search gives up early. Cubic B-spline sampling (the default) is C2 with an exact gradient.
+// Pair: the noise-free small phantom (3 mm voxels) under a 2.5 mm known warp vs itself.
+TEST(FfdRegistration, NoiseFreePairConvergesWithCubicSampling) {
+  BreastPhantomParams pp = regtest::small_phantom_params();
+  pp.voxel_size_mm = {3, 3, 3};
+  pp.noise_sigma = 0;
+  pp.mesh_spacing_mm = 3;
+  const BreastPhantom ph = generate_breast_phantom(pp, null_progress());
+  KnownWarpParams wp;
+  wp.amplitude_mm = 2.5;
+  const WarpedPhantom w = apply_known_warp(ph, KnownWarp::for_phantom(BreastPhantomModel(pp), wp), null_progress());
+  auto breast_rmse = [&](const BSplineTransform* t) {
+    const DisplacementField u = t ? t->rasterise(w.image.geometry) : DisplacementField(w.image.geometry);
+    double ss = 0;
+    std::size_t n = 0;
+    for (std::size_t i = 0; i < w.u_true.voxels.size(); ++i) {
+      const short l = w.labels.voxels[i];
+      if (l != phantom_label::kFat && l != phantom_label::kFibroglandular && l != phantom_label::kTumour) continue;
+      ss += (u.voxels[i] - w.u_true.voxels[i]).cast<double>().squaredNorm();
+      ++n;
+    }
+    return std::sqrt(ss / static_cast<double>(n));
+  };
+  const double before = breast_rmse(nullptr);
+  FfdParams p;
+  p.spacing_mm = 12;
+  p.levels = 2;
+  p.max_iterations = 40;
+  double rmse[2];
+  for (MovingInterpolation interp : {MovingInterpolation::Linear, MovingInterpolation::Cubic}) {
+    p.interpolation = interp;
+    const auto r = FfdRegistration(p).run(w.image, ph.image, null_progress());
+    const int k = interp == MovingInterpolation::Cubic;
+    rmse[k] = breast_rmse(&r.transform);
+    std::printf("noise-free pair, %s sampling: RMSE %.3f mm (before %.3f), %d iterations, converged %d\n",
+                interpolation_name(interp), rmse[k], before, r.report.iterations, r.report.converged);
+    EXPECT_TRUE(r.report.converged);
+  }
+  EXPECT_LT(rmse[1], 0.15 * before);   // cubic: converges to a small error
+  EXPECT_GT(rmse[0], 2 * rmse[1]);     // the diagnosis: trilinear sampling stops far short of it
 }

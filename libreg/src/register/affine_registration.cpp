@@ -39,7 +39,6 @@ AffineResult AffineRegistration::run(const ImageF& fixed_in, const ImageF& movin
   const detail::PreparedPair pair = detail::prepare_pair(fixed_in, moving_in, mask_ ? &*mask_ : nullptr, setup, "affine");
   const Mask* mp = pair.mask_ptr();
   const auto& fpyr = pair.fixed;
-  const auto& mpyr = pair.moving;
   const int levels = pair.levels;
   const detail::Metric& metric = pair.metric;
 
@@ -77,11 +76,8 @@ AffineResult AffineRegistration::run(const ImageF& fixed_in, const ImageF& movin
   for (int l = 0; l < levels; ++l) {
     Timer lt;
     const ImageF& F = fpyr[l];
-    const ImageF& M = mpyr[l];
-    const Mask lmask = detail::mask_on(mp, F.geometry);
     std::vector<Eigen::Vector3d> xs;
-    const detail::SampleSet S = detail::make_samples(F, M, lmask, p.sampling, &xs);
-    if (S.voxel.size() < 16) fail("affine: fewer than 16 fixed samples at pyramid level " + std::to_string(l + 1));
+    const detail::SampleSet S = detail::level_samples(pair, l, p.sampling, 0, "affine", &xs);
     const std::ptrdiff_t ns = static_cast<std::ptrdiff_t>(xs.size());
     std::vector<Eigen::Vector3f> pos(xs.size()), sg;
 
@@ -142,15 +138,8 @@ AffineResult AffineRegistration::run(const ImageF& fixed_in, const ImageF& movin
     for (int d = 0; d < dof; ++d) z[d] = q[d] / unit[d];
     const double e0 = value(z);
     const double s0 = last.similarity;
-    if (!std::isfinite(e0) || last.valid == 0)
-      fail("affine: fixed and moving images do not overlap under the initial transform (" + std::to_string(last.valid) +
-           " of " + std::to_string(ns) + " fixed samples map inside the moving image)");
-    detail::CgParams cg;
-    cg.max_iterations = p.max_iterations;
-    cg.max_step = p.max_step_voxels * F.geometry.spacing.maxCoeff();
-    cg.min_step = cg.max_step / 200;
-    cg.tolerance = p.tolerance;
-    cg.block = 1;
+    detail::require_overlap(last, static_cast<std::size_t>(ns), "affine");
+    const detail::CgParams cg = detail::level_cg(F, p.max_iterations, p.max_step_voxels, 1.0 / 200, p.tolerance, 1);
     const std::string stage = "level " + std::to_string(l + 1) + "/" + std::to_string(levels);
     progress.update(static_cast<double>(l) / levels, stage);
     const auto cr = detail::minimise_cg(z, value, value_grad, cg, [&](int it, double) {
@@ -161,17 +150,8 @@ AffineResult AffineRegistration::run(const ImageF& fixed_in, const ImageF& movin
     rep.iterations += cr.iterations;
     rep.converged = (l == 0 ? true : rep.converged) && cr.converged;
     rep.residual = last.similarity;
-    level_details.push_back({{"level", l + 1},
-                             {"grid", {F.nx(), F.ny(), F.nz()}},
-                             {"samples", ns},
-                             {"iterations", cr.iterations},
-                             {"evaluations", cr.evaluations},
-                             {"converged", cr.converged},
-                             {"similarity_before", s0},
-                             {"similarity_after", last.similarity},
-                             {"energy_before", e0},
-                             {"energy_after", e1},
-                             {"seconds", lt.seconds()}});
+    level_details.push_back(detail::level_report(l, F, static_cast<std::size_t>(ns), cr, "similarity", s0, last.similarity,
+                                                 e0, e1, lt.seconds()));
   }
   progress.update(1.0, "done");
   result.parameters = q;
@@ -179,6 +159,7 @@ AffineResult AffineRegistration::run(const ImageF& fixed_in, const ImageF& movin
   rep.seconds = timer.seconds();
   rep.details = {{"model", p.rigid ? "rigid" : "affine"},
                  {"metric", metric_name(p.metric)},
+                 {"interpolation", interpolation_name(p.interpolation)},
                  {"levels", level_details},
                  {"centre_mm", {centre[0], centre[1], centre[2]}},
                  {"rotation_rad", {q[0], q[1], q[2]}},

@@ -293,6 +293,90 @@ inline bool trilinear(const ImageF& img, const Eigen::Vector3f& p_in, float& val
   return true;
 }
 
+inline int mirror_index(int i, int n) {
+  if (n == 1) return 0;
+  const int period = 2 * n - 2;
+  i = ((i % period) + period) % period;
+  return i < n ? i : period - i;
+}
+
+// Cubic B-spline value and index-space gradient from the coefficient image `c` (mirror
+// boundary, as CubicBSplineInterpolator). Like trilinear(): defined up to half a voxel past the
+// border centres (constant there: clamped, zero gradient across the border), false beyond, where
+// a non-finite voxel takes part (bad) or the value is not finite.
+inline bool cubic(const ImageF& c, const std::vector<unsigned char>& bad, const Eigen::Vector3f& p_in, float& value,
+                  Eigen::Vector3f* grad) {
+  const auto& s = c.geometry.size;
+  int f0[3];
+  float w[3][4], dw[3][4];
+  bool clamped[3];
+  for (int d = 0; d < 3; ++d) {
+    const float hi = static_cast<float>(s[d] - 1);
+    float p = p_in[d];
+    if (!(p >= -0.5f && p <= hi + 0.5f)) return false;
+    clamped[d] = p < 0.0f || p > hi;
+    p = std::clamp(p, 0.0f, hi);
+    const float f = std::floor(p), t = p - f, t2 = t * t, t3 = t2 * t, mt = 1 - t;
+    f0[d] = static_cast<int>(f);
+    w[d][0] = mt * mt * mt * (1.0f / 6);
+    w[d][1] = (3 * t3 - 6 * t2 + 4) * (1.0f / 6);
+    w[d][2] = (-3 * t3 + 3 * t2 + 3 * t + 1) * (1.0f / 6);
+    w[d][3] = t3 * (1.0f / 6);
+    dw[d][0] = -0.5f * mt * mt;
+    dw[d][1] = 0.5f * (3 * t2 - 4 * t);
+    dw[d][2] = 0.5f * (-3 * t2 + 2 * t + 1);
+    dw[d][3] = 0.5f * t2;
+  }
+  const std::ptrdiff_t sy = s[0], sz = static_cast<std::ptrdiff_t>(s[0]) * s[1];
+  if (!bad.empty() && bad[static_cast<std::size_t>(f0[0] + f0[1] * sy + f0[2] * sz)]) return false;
+  std::ptrdiff_t ix[4], iy[4], iz[4];
+  if (f0[0] >= 1 && f0[0] + 2 < s[0] && f0[1] >= 1 && f0[1] + 2 < s[1] && f0[2] >= 1 && f0[2] + 2 < s[2]) {
+    for (int a = 0; a < 4; ++a) {  // interior: no mirroring
+      ix[a] = f0[0] - 1 + a;
+      iy[a] = (f0[1] - 1 + a) * sy;
+      iz[a] = (f0[2] - 1 + a) * sz;
+    }
+  } else {
+    for (int a = 0; a < 4; ++a) {
+      ix[a] = mirror_index(f0[0] - 1 + a, s[0]);
+      iy[a] = mirror_index(f0[1] - 1 + a, s[1]) * sy;
+      iz[a] = mirror_index(f0[2] - 1 + a, s[2]) * sz;
+    }
+  }
+  const float* v = c.voxels.data();
+  float val = 0, gx = 0, gy = 0, gz = 0;
+  for (int k = 0; k < 4; ++k) {
+    float sv = 0, sx = 0, syy = 0;
+    for (int j = 0; j < 4; ++j) {
+      const float* row = v + iz[k] + iy[j];
+      const float r0 = row[ix[0]], r1 = row[ix[1]], r2 = row[ix[2]], r3 = row[ix[3]];
+      const float lv = w[0][0] * r0 + w[0][1] * r1 + w[0][2] * r2 + w[0][3] * r3;
+      sv += w[1][j] * lv;
+      if (grad) {
+        sx += w[1][j] * (dw[0][0] * r0 + dw[0][1] * r1 + dw[0][2] * r2 + dw[0][3] * r3);
+        syy += dw[1][j] * lv;
+      }
+    }
+    val += w[2][k] * sv;
+    if (grad) {
+      gx += w[2][k] * sx;
+      gy += w[2][k] * syy;
+      gz += dw[2][k] * sv;
+    }
+  }
+  value = val;
+  if (!std::isfinite(value)) return false;
+  if (grad) {
+    *grad = Eigen::Vector3f(clamped[0] ? 0.0f : gx, clamped[1] ? 0.0f : gy, clamped[2] ? 0.0f : gz);
+  }
+  return true;
+}
+
+inline bool sample_moving(const SampleSet& s, const Eigen::Vector3f& p, float& value, Eigen::Vector3f* grad) {
+  return s.interpolation == MovingInterpolation::Cubic ? cubic(s.moving, s.moving_bad, p, value, grad)
+                                                       : trilinear(s.moving, p, value, grad);
+}
+
 // Cubic B-spline Parzen weights of the 4 bins floor(v)−1 … floor(v)+2 (inlined: hot path).
 inline void parzen_w(double v, int& first, double w[4]) {
   const double f = std::floor(v), t = v - f, t2 = t * t, t3 = t2 * t, mt = 1 - t;
@@ -337,6 +421,7 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
 
   if (kind_ == MetricKind::NMI) {
     const int H = bins_ + 3;
+    const float top = static_cast<float>(bins_ - 1);
     // Joint histogram in integers: each Parzen weight is quantised to S bits and the products
     // are summed exactly in int64, so per-thread histograms merge to the same counts for any
     // thread count (integer addition is associative) without a per-chunk histogram to merge.
@@ -360,11 +445,15 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
 #pragma omp for schedule(static)
       for (std::ptrdiff_t q = 0; q < n; ++q) {
         float m;
-        if (!trilinear(s.moving, pos[q], m, gradient ? &mgrad[q] : nullptr)) {
+        if (!sample_moving(s, pos[q], m, gradient ? &mgrad[q] : nullptr)) {
           ok[q] = 0;
           continue;
         }
         ok[q] = 1;
+        if (!(m >= 0.0f && m <= top)) {  // cubic overshoot past the bins: clamped, flat there
+          m = std::clamp(m, 0.0f, top);
+          if (gradient) mgrad[q].setZero();
+        }
         mval[q] = m;
         int fa, mb;
         double wf[4], wm[4];
@@ -460,7 +549,7 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
     const std::ptrdiff_t b = c * chunk, e = std::min(n, b + chunk);
     for (std::ptrdiff_t q = b; q < e; ++q) {
       float m;
-      if (!trilinear(s.moving, pos[q], m, gradient ? &mgrad[q] : nullptr)) {
+      if (!sample_moving(s, pos[q], m, gradient ? &mgrad[q] : nullptr)) {
         ok[q] = 0;
         continue;
       }
@@ -570,14 +659,53 @@ PreparedPair prepare_pair(const ImageF& fixed_in, const ImageF& moving_in, const
   out.moving = pyramid(moving, s.levels, s.min_level_size);
   out.levels = static_cast<int>(out.fixed.size());
   out.metric = Metric(s.metric, s.bins);
+  out.interpolation = s.interpolation;
   return out;
 }
 
+void cubic_moving(const ImageF& moving, ImageF& coefficients, std::vector<unsigned char>& bad) {
+  const auto& s = moving.geometry.size;
+  const std::size_t nv = moving.voxels.size();
+  std::vector<unsigned char> nonfinite(nv, 0);
+  bool any = false;
+  ImageF finite = moving;
+  for (std::size_t i = 0; i < nv; ++i)
+    if (!std::isfinite(finite.voxels[i])) {
+      finite.voxels[i] = 0;  // keeps the recursive prefilter finite; such samples are excluded
+      nonfinite[i] = 1;
+      any = true;
+    }
+  const CubicBSplineInterpolator spline(finite);
+  coefficients = ImageF(moving.geometry);
+  const auto& c = spline.coefficients().voxels;
+  for (std::size_t i = 0; i < nv; ++i) coefficients.voxels[i] = static_cast<float>(c[i]);
+  bad.clear();
+  if (!any) return;
+  // Dilate by −2 … +2 along each axis (separable): covers the mirrored support at the borders.
+  const std::ptrdiff_t stride[3] = {1, s[0], static_cast<std::ptrdiff_t>(s[0]) * s[1]};
+  std::vector<unsigned char> cur = nonfinite, next(nv);
+  for (int d = 0; d < 3; ++d) {
+    for (std::size_t i = 0; i < nv; ++i) {
+      const int pos = static_cast<int>((static_cast<std::ptrdiff_t>(i) / stride[d]) % s[d]);
+      unsigned char b = 0;
+      for (int o = std::max(0, pos - 2); o <= std::min(s[d] - 1, pos + 2) && !b; ++o)
+        b = cur[static_cast<std::size_t>(static_cast<std::ptrdiff_t>(i) + (o - pos) * stride[d])];
+      next[i] = b;
+    }
+    cur.swap(next);
+  }
+  bad = std::move(cur);
+}
+
 SampleSet make_samples(const ImageF& F, const ImageF& M, const Mask& level_mask, double fraction,
-                       std::vector<Eigen::Vector3d>* world) {
+                       MovingInterpolation interpolation, std::vector<Eigen::Vector3d>* world) {
   SampleSet S;
   S.fixed_geometry = F.geometry;
-  S.moving = M;
+  S.interpolation = interpolation;
+  if (interpolation == MovingInterpolation::Cubic)
+    cubic_moving(M, S.moving, S.moving_bad);
+  else
+    S.moving = M;
   S.moving_origin = M.geometry.origin;
   S.world_to_index = M.geometry.spacing.cwiseInverse().asDiagonal() * M.geometry.direction.transpose();
   if (world) world->clear();
@@ -594,6 +722,58 @@ SampleSet make_samples(const ImageF& F, const ImageF& M, const Mask& level_mask,
     }
   }
   return S;
+}
+
+// ---- per-level steps ------------------------------------------------------------------------
+
+SampleSet level_samples(const PreparedPair& pair, int l, double sampling, std::size_t max_samples,
+                        const std::string& who, std::vector<Eigen::Vector3d>* world) {
+  const ImageF& F = pair.fixed[static_cast<std::size_t>(l)];
+  const Mask lmask = mask_on(pair.mask_ptr(), F.geometry);
+  double fraction = sampling;
+  if (max_samples > 0) {
+    std::size_t candidates = 0;
+    for (std::size_t v = 0; v < F.voxels.size(); ++v) candidates += lmask.voxels[v] && std::isfinite(F.voxels[v]);
+    if (candidates > 0) fraction = std::min(fraction, static_cast<double>(max_samples) / static_cast<double>(candidates));
+  }
+  SampleSet S = make_samples(F, pair.moving[static_cast<std::size_t>(l)], lmask, fraction, pair.interpolation, world);
+  if (S.voxel.size() < 16)
+    fail(who + ": fewer than 16 fixed samples at pyramid level " + std::to_string(l + 1) +
+         " (mask too small or sampling too low)");
+  return S;
+}
+
+void require_overlap(const MetricResult& start, std::size_t samples, const std::string& who) {
+  if (!std::isfinite(start.value) || start.valid == 0)
+    fail(who + ": fixed and moving images do not overlap under the initial transform (" + std::to_string(start.valid) +
+         " of " + std::to_string(samples) + " fixed samples map inside the moving image)");
+}
+
+CgParams level_cg(const ImageF& level, int max_iterations, double max_step_voxels, double min_step_fraction,
+                  double tolerance, int block) {
+  CgParams cg;
+  cg.max_iterations = max_iterations;
+  cg.max_step = max_step_voxels * level.geometry.spacing.maxCoeff();
+  cg.min_step = cg.max_step * min_step_fraction;
+  cg.tolerance = tolerance;
+  cg.block = block;
+  return cg;
+}
+
+nlohmann::json level_report(int l, const ImageF& level, std::size_t samples, const CgResult& cr,
+                            const std::string& similarity, double s0, double s1, double e0, double e1, double seconds) {
+  return {{"level", l + 1},
+          {"grid", {level.nx(), level.ny(), level.nz()}},
+          {"samples", samples},
+          {"iterations", cr.iterations},
+          {"evaluations", cr.evaluations},
+          {"converged", cr.converged},
+          {"gradient_norm", cr.gradient_norm},
+          {similarity + "_before", s0},
+          {similarity + "_after", s1},
+          {"energy_before", e0},
+          {"energy_after", e1},
+          {"seconds", seconds}};
 }
 
 // ---- optimiser ----------------------------------------------------------------------------
@@ -693,6 +873,11 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
     }
   }
   res.value = f;
+  for (std::size_t i = 0; i < n; i += static_cast<std::size_t>(p.block)) {
+    double l2 = 0;
+    for (int b = 0; b < p.block && i + b < n; ++b) l2 += g[i + b] * g[i + b];
+    res.gradient_norm = std::max(res.gradient_norm, std::sqrt(l2));
+  }
   return res;
 }
 

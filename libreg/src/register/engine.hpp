@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "reg/image/image.hpp"
 #include "reg/register/similarity_metric.hpp"
 
@@ -74,7 +76,13 @@ struct SampleSet {
   Geometry fixed_geometry;
   std::vector<int> voxel;            // linear index of each sample in the fixed level grid
   std::vector<float> fixed;          // fixed intensity of each sample (bin units for NMI)
-  ImageF moving;                     // level moving image (bin units for NMI)
+  // Linear: the level moving image (bin units for NMI). Cubic: its cubic B-spline coefficients
+  // (non-finite voxels set to 0 first; `moving_bad` marks where they would take part).
+  ImageF moving;
+  MovingInterpolation interpolation = MovingInterpolation::Linear;
+  // Cubic only, empty when every moving voxel is finite: 1 at voxel i when a non-finite voxel
+  // lies within i−2 … i+2 along every axis (the support of a sample with floor index i).
+  std::vector<unsigned char> moving_bad;
   Eigen::Matrix3d world_to_index;    // moving: index = world_to_index · (world − moving origin)
   Eigen::Vector3d moving_origin;
 };
@@ -113,16 +121,19 @@ struct PairSetup {
   int levels = 3;
   int min_level_size = 16;
   double sampling = 1;
+  MovingInterpolation interpolation = MovingInterpolation::Cubic;
   // The shared knobs of a registration's parameters (AffineParams, FfdParams).
   template <class Params>
   static PairSetup from(const Params& p) {
-    return {p.metric, p.bins, p.clip_low_percentile, p.clip_high_percentile, p.levels, p.min_level_size, p.sampling};
+    return {p.metric, p.bins, p.clip_low_percentile, p.clip_high_percentile, p.levels, p.min_level_size, p.sampling,
+            p.interpolation};
   }
 };
 struct PreparedPair {
   std::optional<Mask> mask;            // the fixed mask on the fixed grid, when one was given
   std::vector<ImageF> fixed, moving;   // pyramids of the metric's intensities, finest last
   Metric metric{SimilarityMetric::NMI, 64};
+  MovingInterpolation interpolation = MovingInterpolation::Cubic;
   int levels = 1;                      // may be fewer than asked for small images
   const Mask* mask_ptr() const { return mask ? &*mask : nullptr; }
 };
@@ -135,10 +146,31 @@ PreparedPair prepare_pair(const ImageF& fixed, const ImageF& moving, const Mask*
                           const std::string& who);
 // The fixed samples of one pyramid level: voxels inside level_mask with a finite value, a
 // deterministic hash subsample of `fraction` of them; `world` (optional) gets their positions.
+// The moving level is stored for `interpolation` (cubic: prefiltered, see SampleSet).
 SampleSet make_samples(const ImageF& fixed_level, const ImageF& moving_level, const Mask& level_mask, double fraction,
-                       std::vector<Eigen::Vector3d>* world = nullptr);
+                       MovingInterpolation interpolation, std::vector<Eigen::Vector3d>* world = nullptr);
+// The cubic B-spline coefficient image of `moving` and the non-finite support flags (empty when
+// every voxel is finite), as make_samples stores them.
+void cubic_moving(const ImageF& moving, ImageF& coefficients, std::vector<unsigned char>& bad);
 
 // ---- optimiser ----------------------------------------------------------------------------
+struct CgParams;
+struct CgResult;
+
+// ---- the per-level steps shared by the affine and FFD registrations -----------------------
+// Level l's samples: the mask on the level grid, a deterministic subsample of `sampling` of its
+// voxels (capped at max_samples when > 0), their world positions when asked. Throws (prefixed
+// with `who`) when fewer than 16 samples remain.
+SampleSet level_samples(const PreparedPair& pair, int l, double sampling, std::size_t max_samples,
+                        const std::string& who, std::vector<Eigen::Vector3d>* world = nullptr);
+// Throws (prefixed with `who`) when the metric at a level's start found no overlap.
+void require_overlap(const MetricResult& start, std::size_t samples, const std::string& who);
+// The report entries of a level that both registrations write: level, grid, samples, the CG
+// outcome (iterations, evaluations, converged, gradient_norm) and the metric (`similarity`_before
+// / _after) and energy before / after, seconds.
+nlohmann::json level_report(int l, const ImageF& level, std::size_t samples, const CgResult& cr,
+                            const std::string& similarity, double s0, double s1, double e0, double e1, double seconds);
+
 struct CgParams {
   int max_iterations = 100;
   double max_step = 1;        // mm: first and largest step along the normalised direction
@@ -152,7 +184,11 @@ struct CgResult {
   int evaluations = 0;
   bool converged = false;
   double value = 0;
+  double gradient_norm = 0;   // largest block (node) length of the gradient at the end
 };
+// CG settings of a level: steps in mm of the level's coarsest voxel size.
+CgParams level_cg(const ImageF& level, int max_iterations, double max_step_voxels, double min_step_fraction,
+                  double tolerance, int block);
 // Minimises f over x by Polak–Ribière CG with a NiftyReg-style line search (grow ×1.1 on
 // success, halve on failure, ≤ 12 evaluations per iteration). value_grad(x, g) returns f and
 // fills g; value(x) returns f only. after_step(iteration, f) may be used for progress.

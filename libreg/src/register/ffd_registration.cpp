@@ -441,17 +441,9 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     L.grid = F.geometry;
     L.D = F.geometry.direction;
     L.tables = detail::make_tables(F.geometry, transform.lattice());
-    const Mask lmask = detail::mask_on(mp, F.geometry);
     // Samples: every mask voxel, or a deterministic subsample (sampling, max_samples).
-    std::size_t candidates = 0;
-    for (std::size_t v = 0; v < F.voxels.size(); ++v) candidates += lmask.voxels[v] && std::isfinite(F.voxels[v]);
-    double fraction = p.sampling;
-    if (p.max_samples > 0 && candidates > 0)
-      fraction = std::min(fraction, static_cast<double>(p.max_samples) / static_cast<double>(candidates));
-    L.samples = detail::make_samples(F, M, lmask, fraction);
+    L.samples = detail::level_samples(pair, l, p.sampling, p.max_samples, "ffd");
     L.R = L.samples.world_to_index.cast<float>();
-    if (L.samples.voxel.size() < 16)
-      fail("ffd: fewer than 16 fixed samples at pyramid level " + std::to_string(l + 1) + " (mask too small or sampling too low)");
     const std::size_t ns = L.samples.voxel.size();
     L.base.resize(ns);
     const int nx = F.nx(), ny = F.ny();
@@ -480,16 +472,10 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     to_vector(transform.coefficients(), x);
     const double e0 = energy.value(x);
     const auto m0 = energy.last_metric;
-    if (!std::isfinite(e0) || m0.valid == 0)
-      fail("ffd: fixed and moving images do not overlap under the initial transform (" + std::to_string(m0.valid) +
-           " of " + std::to_string(ns) + " fixed samples map inside the moving image)");
+    detail::require_overlap(m0, ns, "ffd");
 
-    detail::CgParams cg;
-    cg.max_iterations = p.max_iterations * (1 << (levels - 1 - l));
-    cg.max_step = p.max_step_voxels * F.geometry.spacing.maxCoeff();
-    cg.min_step = cg.max_step / 100;
-    cg.tolerance = p.tolerance;
-    cg.block = 3;
+    const detail::CgParams cg =
+        detail::level_cg(F, p.max_iterations * (1 << (levels - 1 - l)), p.max_step_voxels, 0.01, p.tolerance, 3);
     const double level_work = static_cast<double>(F.voxels.size()) * (1 << (levels - 1 - l));
     const std::string stage = "level " + std::to_string(l + 1) + "/" + std::to_string(levels);
     progress.update(work_done / work_total, stage);
@@ -524,26 +510,17 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     rep.iterations += cr.iterations;
     rep.converged = rep.converged && cr.converged;
     const char* mname = metric_name(p.metric);
-    level_details.push_back({{"level", l + 1},
-                             {"grid", {F.nx(), F.ny(), F.nz()}},
-                             {"voxel_mm", {F.geometry.spacing[0], F.geometry.spacing[1], F.geometry.spacing[2]}},
-                             {"control_spacing_mm", transform.lattice().spacing[0]},
-                             {"control_points", transform.lattice().voxel_count()},
-                             {"samples", ns},
-                             {"iterations", cr.iterations},
-                             {"evaluations", cr.evaluations},
-                             {"converged", cr.converged},
-                             {std::string(mname) + "_before", m0.similarity},
-                             {std::string(mname) + "_after", m1.similarity},
-                             {"energy_before", e0},
-                             {"energy_after", e1},
-                             {"bending", energy.last_be},
-                             {"jacobian_min", before.min},
-                             {"folded_voxels", before.folded},
-                             {"folding_correction_iterations", corr_it},
-                             {"folded_voxels_after_correction", after_corr.folded},
-                             {"jacobian_min_after_correction", after_corr.min},
-                             {"seconds", level_timer.seconds()}});
+    nlohmann::json lj = detail::level_report(l, F, ns, cr, mname, m0.similarity, m1.similarity, e0, e1, level_timer.seconds());
+    lj.update({{"voxel_mm", {F.geometry.spacing[0], F.geometry.spacing[1], F.geometry.spacing[2]}},
+               {"control_spacing_mm", transform.lattice().spacing[0]},
+               {"control_points", transform.lattice().voxel_count()},
+               {"bending", energy.last_be},
+               {"jacobian_min", before.min},
+               {"folded_voxels", before.folded},
+               {"folding_correction_iterations", corr_it},
+               {"folded_voxels_after_correction", after_corr.folded},
+               {"jacobian_min_after_correction", after_corr.min}});
+    level_details.push_back(std::move(lj));
     rep.residual = m1.similarity;
   }
   progress.update(1.0, "done");
@@ -565,6 +542,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"spacing_mm", p.spacing_mm},
                  {"pyramid_levels", levels},
                  {"bins", p.bins},
+                 {"interpolation", interpolation_name(p.interpolation)},
                  {"bending", p.bending},
                  {"linear_elastic", p.linear_elastic},
                  {"log_jacobian", p.log_jacobian},

@@ -20,4 +20,12 @@ SimilarityMetric parse_similarity_metric(const std::string& name) {
   fail("unknown similarity metric '" + name + "' (use nmi, ssd or ncc)");
 }
 
+const char* interpolation_name(MovingInterpolation i) { return i == MovingInterpolation::Cubic ? "cubic" : "linear"; }
+
+MovingInterpolation parse_moving_interpolation(const std::string& name) {
+  if (name == "cubic") return MovingInterpolation::Cubic;
+  if (name == "linear") return MovingInterpolation::Linear;
+  fail("unknown interpolation '" + name + "' (use cubic or linear)");
+}
+
 }  // namespace reg

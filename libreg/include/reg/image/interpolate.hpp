@@ -48,6 +48,9 @@ class CubicBSplineInterpolator {
   double value_and_gradient(const Eigen::Vector3d& world, Eigen::Vector3d& gradient,
                             OutsidePolicy outside = {}) const;
   const Geometry& geometry() const { return coefficients_.geometry; }
+  // The prefiltered B-spline coefficients (same grid as the image), for hot loops that
+  // evaluate the spline themselves (e.g. the registration metrics).
+  const Image<double>& coefficients() const { return coefficients_; }
 
  private:
   Image<double> coefficients_;

@@ -24,6 +24,7 @@ struct AffineParams {
   SimilarityMetric metric = SimilarityMetric::NMI;
   int levels = 3;                // pyramid levels
   int bins = 64;                 // NMI histogram bins
+  MovingInterpolation interpolation = MovingInterpolation::Cubic;  // moving-image sampling (similarity_metric.hpp)
   int max_iterations = 100;      // CG iterations per level
   double tolerance = 1e-6;       // relative energy decrease below which a level has converged
   double max_step_voxels = 1;    // largest line-search step (voxels of the level, as mm of motion)

@@ -37,6 +37,9 @@ struct FfdParams {
   double spacing_mm = 10;        // final control-point spacing (mm, isotropic)
   int levels = 3;                // pyramid levels; coarsest lattice spacing = spacing·2^(levels−1)
   int bins = 64;                 // NMI histogram bins (plus 3 padding bins for the Parzen window)
+  // Sampling of the moving image (similarity_metric.hpp). Cubic took the phantom from 0.142 to
+  // 0.072 mm mono-modal and from 0.265 to 0.156 mm multi-modal (docs/register.md).
+  MovingInterpolation interpolation = MovingInterpolation::Cubic;
   // Bending-energy weight in mm² (BE is in mm⁻²); < 0 picks the metric's default, tuned on the
   // phantom (tests/bench/ffd.sh): NMI 300, NCC 10, SSD 3 (the metrics' scales differ).
   double bending = -1;
