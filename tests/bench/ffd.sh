@@ -4,6 +4,7 @@
 # mono-modal pair as a check of its field convention) on the same digital-phantom pairs with a
 # known field; time (wall clock and CPU = user + sys, whole process incl. I/O) and field RMSE
 # inside the breast, medians over REPEATS runs (PEER_REPEATS for the secondary peer rows).
+# regfem-linear is reg-ffd with --interpolation linear (the default before cubic sampling).
 # Then a speed-accuracy sweep of reg-ffd (spacing x levels x iterations x bins, both pairs).
 #
 #   tests/bench/ffd.sh [BUILD_DIR] [OUT_DIR]
@@ -109,15 +110,17 @@ for pair in mono multi; do
   [ "${SWEEP_ONLY:-0}" = 1 ] && break
   d="$out/$pair"; mkdir -p "$d"
   [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" $([ $pair = multi ] && echo --multimodal)
-  tools="regfem elastix elastix-nmi plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
+  tools="regfem regfem-linear elastix elastix-nmi plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
   for tool in $tools; do
     : > "$d/$tool.times"; : > "$d/$tool.cpu"
     n=$repeats; case $tool in elastix-nmi|plastimatch*) n=$peer_repeats ;; esac
     for r in $(seq "$n"); do
       t0=$(now); cpu; c0=$CPU
       case $tool in
-        regfem) "$bin/reg-ffd" --quiet --threads "$threads" --fixed "$d/fixed.nii.gz" --moving "$d/moving.nii.gz" \
-                  --output-field "$d/regfem_u.nii.gz" --report "$d/regfem.json" ;;
+        regfem|regfem-linear)
+          interp=cubic; [ $tool = regfem-linear ] && interp=linear
+          "$bin/reg-ffd" --quiet --threads "$threads" --fixed "$d/fixed.nii.gz" --moving "$d/moving.nii.gz" \
+            --interpolation $interp --output-field "$d/${tool}_u.nii.gz" --report "$d/$tool.json" ;;
         elastix|elastix-nmi)
           par="$out/elastix_bspline.txt"; [ $tool = elastix-nmi ] && par="$out/elastix_bspline_nmi.txt"
           rm -rf "$d/$tool"; mkdir -p "$d/$tool"
@@ -133,7 +136,7 @@ for pair in mono multi; do
       cpu; echo "$CPU - $c0" | bc -l >> "$d/$tool.cpu"
     done
     case $tool in
-      regfem) ev=$("$bin/bench-ffd" evaluate "$d" "$d/regfem_u.nii.gz") ;;
+      regfem*) ev=$("$bin/bench-ffd" evaluate "$d" "$d/${tool}_u.nii.gz") ;;
       elastix*) ev=$("$bin/bench-ffd" evaluate "$d" "$(ls "$d"/$tool/deformationField.*)" --lps) ;;
       plastimatch*) ev=$("$bin/bench-ffd" evaluate "$d" "$d/${tool}_u.nii.gz" --lps) ;;
     esac
@@ -149,12 +152,12 @@ cat "$table"
 [ "${SWEEP:-1}" = 0 ] && exit 0
 # Speed-accuracy sweep on both pairs (one run each); the default is marked.
 # SWEEP=1: the full grid 5/10/20 mm x 2/3 levels x 50/150 iterations x 32/64 bins (24 rows);
-# SWEEP=quick: 9 rows around the default (what docs/register.md shows). SWEEP_ONLY=1 skips the
+# SWEEP=quick: 12 rows around the default, trilinear sampling included (what docs/register.md shows). SWEEP_ONLY=1 skips the
 # peer table (reuses OUT/mono and OUT/multi).
 configs=()
 if [ "${SWEEP:-1}" = quick ]; then
   configs=("5 3 150 32" "5 3 150 64" "10 2 150 32" "10 2 150 64" "10 3 150 32" "10 3 150 64" "10 3 50 64"
-           "20 3 150 32" "20 3 150 64")
+           "10 3 150 96" "20 3 150 32" "20 3 150 64" "10 3 150 64 linear" "10 3 150 32 linear")
 else
   for spacing in 5 10 20; do for levels in 2 3; do for its in 50 150; do for bins in 32 64; do
     configs+=("$spacing $levels $its $bins")
@@ -162,24 +165,25 @@ else
 fi
 sweep="$out/ffd-sweep.md"
 {
-  echo "| spacing mm | levels | max iterations | bins | mono wall s | mono CPU s | mono RMSE mm | multi wall s | multi CPU s | multi RMSE mm | multi / mono |"
-  echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+  echo "| spacing mm | levels | max iterations | bins | interpolation | mono wall s | mono CPU s | mono RMSE mm | multi wall s | multi CPU s | multi RMSE mm | multi / mono |"
+  echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 } > "$sweep"
 for cfg in "${configs[@]}"; do
-  read -r spacing levels its bins <<< "$cfg"
+  read -r spacing levels its bins interp <<< "$cfg"; interp="${interp:-cubic}"
   row=""
   for pair in mono multi; do
     d="$out/$pair"
     t0=$(now); cpu; c0=$CPU
     "$bin/reg-ffd" --quiet --threads "$threads" --fixed "$d/fixed.nii.gz" --moving "$d/moving.nii.gz" \
-      --output-field "$d/sweep_u.nii.gz" --spacing $spacing --levels $levels --max-iterations $its --bins $bins
+      --output-field "$d/sweep_u.nii.gz" --spacing $spacing --levels $levels --max-iterations $its --bins $bins \
+      --interpolation $interp
     t=$(echo "$(now) - $t0" | bc -l); cpu; c=$(echo "$CPU - $c0" | bc -l)
     read -r rmse mx p95 jmin folded <<< "$("$bin/bench-ffd" evaluate "$d" "$d/sweep_u.nii.gz")"
     row="$row $(printf "| %.1f | %.1f | %.3f " "$t" "$c" "$rmse")"
     [ $pair = mono ] && mono_rmse=$rmse || multi_rmse=$rmse
   done
-  mark=""; [ $spacing = 10 ] && [ $levels = 3 ] && [ $its = 150 ] && [ $bins = 64 ] && mark=" **(default)**"
-  printf "| %s | %s | %s | %s%s %s| %.2f |\n" $spacing $levels $its $bins "$mark" "$row" "$(echo "$multi_rmse / $mono_rmse" | bc -l)" >> "$sweep"
+  mark=""; [ $spacing = 10 ] && [ $levels = 3 ] && [ $its = 150 ] && [ $bins = 64 ] && [ $interp = cubic ] && mark=" **(default)**"
+  printf "| %s | %s | %s | %s | %s%s %s| %.2f |\n" $spacing $levels $its $bins $interp "$mark" "$row" "$(echo "$multi_rmse / $mono_rmse" | bc -l)" >> "$sweep"
 done
 echo "load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$sweep"
 cat "$sweep"

@@ -304,6 +304,7 @@ inline int mirror_index(int i, int n) {
 // boundary, as CubicBSplineInterpolator). Like trilinear(): defined up to half a voxel past the
 // border centres (constant there: clamped, zero gradient across the border), false beyond, where
 // a non-finite voxel takes part (bad) or the value is not finite.
+template <bool Gradient>
 inline bool cubic(const ImageF& c, const std::vector<unsigned char>& bad, const Eigen::Vector3f& p_in, float& value,
                   Eigen::Vector3f* grad) {
   const auto& s = c.geometry.size;
@@ -316,8 +317,8 @@ inline bool cubic(const ImageF& c, const std::vector<unsigned char>& bad, const 
     if (!(p >= -0.5f && p <= hi + 0.5f)) return false;
     clamped[d] = p < 0.0f || p > hi;
     p = std::clamp(p, 0.0f, hi);
-    const float f = std::floor(p), t = p - f, t2 = t * t, t3 = t2 * t, mt = 1 - t;
-    f0[d] = static_cast<int>(f);
+    f0[d] = static_cast<int>(p);  // p >= 0: truncation is floor
+    const float t = p - static_cast<float>(f0[d]), t2 = t * t, t3 = t2 * t, mt = 1 - t;
     w[d][0] = mt * mt * mt * (1.0f / 6);
     w[d][1] = (3 * t3 - 6 * t2 + 4) * (1.0f / 6);
     w[d][2] = (-3 * t3 + 3 * t2 + 3 * t + 1) * (1.0f / 6);
@@ -343,44 +344,53 @@ inline bool cubic(const ImageF& c, const std::vector<unsigned char>& bad, const 
       iz[a] = mirror_index(f0[2] - 1 + a, s[2]) * sz;
     }
   }
+  // Accumulate the 16 x-rows weighted by their y·z weights (4-wide, vectorisable), then one dot
+  // product with the x weights: 16 multiply-adds of 4 floats for the value, 48 with the gradient.
   const float* v = c.voxels.data();
-  float val = 0, gx = 0, gy = 0, gz = 0;
-  for (int k = 0; k < 4; ++k) {
-    float sv = 0, sx = 0, syy = 0;
+  float acc[4] = {0, 0, 0, 0}, accy[4] = {0, 0, 0, 0}, accz[4] = {0, 0, 0, 0};
+  for (int k = 0; k < 4; ++k)
     for (int j = 0; j < 4; ++j) {
       const float* row = v + iz[k] + iy[j];
-      const float r0 = row[ix[0]], r1 = row[ix[1]], r2 = row[ix[2]], r3 = row[ix[3]];
-      const float lv = w[0][0] * r0 + w[0][1] * r1 + w[0][2] * r2 + w[0][3] * r3;
-      sv += w[1][j] * lv;
-      if (grad) {
-        sx += w[1][j] * (dw[0][0] * r0 + dw[0][1] * r1 + dw[0][2] * r2 + dw[0][3] * r3);
-        syy += dw[1][j] * lv;
+      float r[4];
+      if (ix[3] - ix[0] == 3) {
+        for (int a = 0; a < 4; ++a) r[a] = row[ix[0] + a];
+      } else {
+        for (int a = 0; a < 4; ++a) r[a] = row[ix[a]];
+      }
+      const float wyz = w[1][j] * w[2][k];
+      for (int a = 0; a < 4; ++a) acc[a] += wyz * r[a];
+      if (Gradient) {
+        const float dy = dw[1][j] * w[2][k], dz = w[1][j] * dw[2][k];
+        for (int a = 0; a < 4; ++a) {
+          accy[a] += dy * r[a];
+          accz[a] += dz * r[a];
+        }
       }
     }
-    val += w[2][k] * sv;
-    if (grad) {
-      gx += w[2][k] * sx;
-      gy += w[2][k] * syy;
-      gz += dw[2][k] * sv;
+  float val = 0, gx = 0, gy = 0, gz = 0;
+  for (int a = 0; a < 4; ++a) {
+    val += w[0][a] * acc[a];
+    if (Gradient) {
+      gx += dw[0][a] * acc[a];
+      gy += w[0][a] * accy[a];
+      gz += w[0][a] * accz[a];
     }
   }
   value = val;
   if (!std::isfinite(value)) return false;
-  if (grad) {
-    *grad = Eigen::Vector3f(clamped[0] ? 0.0f : gx, clamped[1] ? 0.0f : gy, clamped[2] ? 0.0f : gz);
-  }
+  if (Gradient) *grad = Eigen::Vector3f(clamped[0] ? 0.0f : gx, clamped[1] ? 0.0f : gy, clamped[2] ? 0.0f : gz);
   return true;
 }
 
 inline bool sample_moving(const SampleSet& s, const Eigen::Vector3f& p, float& value, Eigen::Vector3f* grad) {
-  return s.interpolation == MovingInterpolation::Cubic ? cubic(s.moving, s.moving_bad, p, value, grad)
-                                                       : trilinear(s.moving, p, value, grad);
+  if (s.interpolation == MovingInterpolation::Linear) return trilinear(s.moving, p, value, grad);
+  return grad ? cubic<true>(s.moving, s.moving_bad, p, value, grad) : cubic<false>(s.moving, s.moving_bad, p, value, nullptr);
 }
 
 // Cubic B-spline Parzen weights of the 4 bins floor(v)−1 … floor(v)+2 (inlined: hot path).
 inline void parzen_w(double v, int& first, double w[4]) {
   const double f = std::floor(v), t = v - f, t2 = t * t, t3 = t2 * t, mt = 1 - t;
-  first = static_cast<int>(f);  // padded index of bin floor(v) − 1 (padding offset 1)
+  first = static_cast<int>(f) + 1;  // padded index of bin floor(v) − 1 (padding offset 2)
   w[0] = mt * mt * mt * (1.0 / 6);
   w[1] = (3 * t3 - 6 * t2 + 4) * (1.0 / 6);
   w[2] = (-3 * t3 + 3 * t2 + 3 * t + 1) * (1.0 / 6);
@@ -420,8 +430,10 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
   const double inf = std::numeric_limits<double>::infinity();
 
   if (kind_ == MetricKind::NMI) {
-    const int H = bins_ + 3;
-    const float top = static_cast<float>(bins_ - 1);
+    // Intensities are in bin units [0, bins−1]; 2 padding bins below and 3 above take the Parzen
+    // window of any value in [−1, bins] (cubic sampling overshoots near edges).
+    const int H = bins_ + 5;
+    const float lo = -1.0f, hi = static_cast<float>(bins_);
     // Joint histogram in integers: each Parzen weight is quantised to S bits and the products
     // are summed exactly in int64, so per-thread histograms merge to the same counts for any
     // thread count (integer addition is associative) without a per-chunk histogram to merge.
@@ -450,8 +462,8 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
           continue;
         }
         ok[q] = 1;
-        if (!(m >= 0.0f && m <= top)) {  // cubic overshoot past the bins: clamped, flat there
-          m = std::clamp(m, 0.0f, top);
+        if (!(m >= lo && m <= hi)) {  // overshoot by more than a bin: clamped, flat there
+          m = std::clamp(m, lo, hi);
           if (gradient) mgrad[q].setZero();
         }
         mval[q] = m;

@@ -36,7 +36,7 @@ struct FfdParams {
   SimilarityMetric metric = SimilarityMetric::NMI;
   double spacing_mm = 10;        // final control-point spacing (mm, isotropic)
   int levels = 3;                // pyramid levels; coarsest lattice spacing = spacing·2^(levels−1)
-  int bins = 64;                 // NMI histogram bins (plus 3 padding bins for the Parzen window)
+  int bins = 64;                 // NMI histogram bins (plus 5 padding bins for the Parzen window)
   // Sampling of the moving image (similarity_metric.hpp). Cubic took the phantom from 0.142 to
   // 0.072 mm mono-modal and from 0.265 to 0.156 mm multi-modal (docs/register.md).
   MovingInterpolation interpolation = MovingInterpolation::Cubic;
