@@ -43,8 +43,8 @@ reg::TetMesh box_tet_mesh(int nx, int ny, int nz, const Eigen::Vector3d& min, co
       nx, ny, nz, [&](const Eigen::Vector3d& s) { return Eigen::Vector3d(min + (max - min).cwiseProduct(s)); });
 }
 
-reg::TetMesh cook_membrane_mesh(int n, double thickness_mm) {
-  return structured_tet_mesh(n, n, 1, [&](const Eigen::Vector3d& p) {
+reg::TetMesh cook_membrane_mesh(int n, double thickness_mm, int layers) {
+  return structured_tet_mesh(n, n, layers, [&](const Eigen::Vector3d& p) {
     const double s = p[0], t = p[1];
     const Eigen::Vector2d P00(0, 0), P10(48, 44), P11(48, 60), P01(0, 44);
     const Eigen::Vector2d x = (1 - s) * (1 - t) * P00 + s * (1 - t) * P10 + s * t * P11 + (1 - s) * t * P01;

@@ -18,8 +18,9 @@ reg::TetMesh structured_tet_mesh(int nx, int ny, int nz,
 reg::TetMesh box_tet_mesh(int nx, int ny, int nz, const Eigen::Vector3d& min, const Eigen::Vector3d& max);
 
 // Cook's membrane: the quadrilateral (0,0), (48,44), (48,60), (0,44) mm, n elements per edge,
-// one element of `thickness_mm` along z (plane strain is imposed by fixing uz).
-reg::TetMesh cook_membrane_mesh(int n, double thickness_mm = 1.0);
+// `layers` elements through `thickness_mm` along z (z from 0 to thickness_mm; plane strain is
+// imposed by fixing uz, a free slab leaves it).
+reg::TetMesh cook_membrane_mesh(int n, double thickness_mm = 1.0, int layers = 1);
 
 // The half-ellipsoid z ≥ 0 with radii (a, b, c) mm: the half cube [-1,1]²×[0,1] with n×n×(n/2)
 // hexes mapped onto the half ball (cube-to-sphere map), then scaled. Base on z = 0.
