@@ -94,7 +94,8 @@ int main(int argc, char** argv) {
   double tol = 1e-6, step = 0.25, ratio = 0.9, cgal_size = 0;
   int updates = 20;
   bool no_reform = false, p_elem = false;
-  double p_scale = 1.0;
+  double p_scale = 1.0, inter_tol = 0;
+  bool trace = false;
   int cg_refresh = 25;
   app.add_option("--n", n, "Hexes along x and y (n·n·n/2·6 tets; 32 → 98,304)");
   app.add_option("--repeat", repeat, "regfem runs (median time)");
@@ -108,6 +109,8 @@ int main(int argc, char** argv) {
   app.add_flag("--reform-each-step", no_reform, "BFGS: a fresh factorisation at every load step");
   app.add_flag("--element-preconditioner", p_elem, "newton-krylov, tet4-locking-free: element-pattern preconditioner");
   app.add_option("--preconditioner-scale", p_scale, "Its volumetric scale");
+  app.add_option("--intermediate-tolerance", inter_tol, "Relative residual tolerance of the load steps before the last");
+  app.add_flag("--trace", trace, "One line per Newton iteration on stderr");
   app.add_option("--cg-refresh", cg_refresh, "newton-krylov: refactorise after this many CG iterations");
   app.add_flag("--ccx", run_ccx, "Also run CalculiX on the same mesh (minutes)");
   app.add_option("--ccx-binary", ccx, "CalculiX executable");
@@ -146,13 +149,16 @@ int main(int argc, char** argv) {
     p.element_preconditioner = p_elem;
     p.preconditioner_volumetric_scale = p_scale;
     p.cg_refresh_iterations = cg_refresh;
+    p.intermediate_residual_tolerance = inter_tol;
+    p.trace = trace;
+    reg::StderrProgress err_progress("bench-fem");
     std::printf("mesh: %zu nodes, %zu tets (%s), %zu fixed base nodes, %d threads\n", m.node_count(), m.element_count(),
                 element.c_str(), base.size(), omp_get_max_threads());
     std::vector<double> times, cpu;
     fem::SolveResult r;
     for (int k = 0; k < repeat; ++k) {
       const double c0 = cpu_seconds(RUSAGE_SELF);
-      r = fem::solve(m, p, reg::null_progress());
+      r = fem::solve(m, p, trace ? static_cast<reg::Progress&>(err_progress) : reg::null_progress());
       times.push_back(r.report.seconds);
       cpu.push_back(cpu_seconds(RUSAGE_SELF) - c0);
       if (!r.converged) {
@@ -170,6 +176,10 @@ int main(int argc, char** argv) {
         element.c_str(), method.c_str(), umax, median(times), median(cpu), repeat, r.steps.size(), r.report.iterations,
         d["factorisations"].get<int>(), d["factor_seconds"].get<double>(), d["analyse_seconds"].get<double>(),
         d["matrix_nonzeros"].get<std::size_t>(), d["factor_nonzeros"].get<double>());
+    std::printf("  profile (wall s): factor %.2f, solve %.2f (%d CG), tangent %.2f (%d), residual %.2f (%d)\n",
+                d["factor_seconds"].get<double>(), d["solve_seconds"].get<double>(), d["cg_iterations"].get<int>(),
+                d["tangent_seconds"].get<double>(), d["tangent_evaluations"].get<int>(),
+                d["residual_seconds"].get<double>(), d["residual_evaluations"].get<int>());
     for (const auto& s : r.steps)
       std::printf("  step λ=%.4f dλ=%.4f it=%d fact=%d cg=%d res0=%.3g res=%.3g du=%.3g mm %.2f s %s\n", s.lambda,
                   s.dlambda, s.iterations, s.factorisations, s.cg_iterations, s.residual0, s.residual, s.increment_mm,

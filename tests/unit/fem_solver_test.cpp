@@ -323,3 +323,23 @@ TEST(FemSolver, NewtonKrylovAgreesWithNewton) {
     EXPECT_GT(b.report.details["cg_iterations"].get<int>(), 0);
   }
 }
+
+TEST(FemSolver, LooseIntermediateStepsReachTheSameFinalState) {
+  // Intermediate load steps stopped at a loose residual still end at the λ = 1 equilibrium
+  // to the final tolerance (hyperelastic equilibrium is path independent), in fewer iterations.
+  FeModel m = gravity_box(ElementType::Tet4, 240, 12000, 3);
+  SolverParams p;
+  p.residual_tolerance = 1e-10;
+  p.initial_load_step = p.max_load_step = 0.25;
+  const SolveResult a = solve(m, p, reg::null_progress());
+  p.intermediate_residual_tolerance = 1e-2;
+  const SolveResult b = solve(m, p, reg::null_progress());
+  ASSERT_TRUE(a.converged && b.converged);
+  ASSERT_EQ(a.steps.size(), 4u);
+  ASSERT_EQ(b.steps.size(), 4u);
+  EXPECT_LT((a.u - b.u).cwiseAbs().maxCoeff(), 1e-6 * a.u.cwiseAbs().maxCoeff());
+  EXPECT_LT(b.report.iterations, a.report.iterations);
+  // The last step met the final tolerance, the others only the loose one.
+  EXPECT_LE(b.steps.back().residual, 1e-10 * b.steps.back().residual0 + p.absolute_residual);
+  EXPECT_GT(b.steps.front().residual, 1e-10 * b.steps.front().residual0);
+}

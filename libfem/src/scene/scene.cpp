@@ -300,7 +300,7 @@ Scene parse_scene(const json& j, const std::string& path) {
     const json& sv = j["solver"];
     check_keys(c, sv, "solver",
                {"element", "method", "initial_load_step", "min_load_step", "max_load_step", "max_iterations",
-                "target_iterations", "residual_tolerance", "line_search", "max_bfgs_updates", "reform_each_step",
+                "target_iterations", "residual_tolerance", "intermediate_residual_tolerance", "line_search", "max_bfgs_updates", "reform_each_step",
                 "extrapolate", "max_steps", "preconditioner", "preconditioner_volumetric_scale", "cg_refresh_iterations"});
     auto& p = s.solver;
     try {
@@ -320,6 +320,9 @@ Scene parse_scene(const json& j, const std::string& path) {
       p.target_iterations = integer(c, sv["target_iterations"], "solver.target_iterations");
     if (sv.contains("residual_tolerance"))
       p.residual_tolerance = positive(c, sv["residual_tolerance"], "solver.residual_tolerance");
+    if (sv.contains("intermediate_residual_tolerance"))
+      p.intermediate_residual_tolerance =
+          positive(c, sv["intermediate_residual_tolerance"], "solver.intermediate_residual_tolerance");
     if (sv.contains("line_search")) p.line_search = boolean(c, sv["line_search"], "solver.line_search");
     if (sv.contains("max_bfgs_updates"))
       p.max_bfgs_updates = integer(c, sv["max_bfgs_updates"], "solver.max_bfgs_updates");

@@ -50,6 +50,9 @@ struct CholmodSolver::Impl {
   cholmod_common common;
   cholmod_sparse* A = nullptr;
   cholmod_factor* L = nullptr;
+  // cholmod_solve2's solution and workspaces, kept across solves: a fresh allocation per solve
+  // (cholmod_solve) is an mmap + page faults + zeroing for every PCG iteration.
+  cholmod_dense *X = nullptr, *Y = nullptr, *E = nullptr;
   bool factored = false;
 };
 
@@ -76,6 +79,8 @@ CholmodSolver::CholmodSolver(const SparsePattern& pattern) : impl_(std::make_uni
 }
 
 CholmodSolver::~CholmodSolver() {
+  for (cholmod_dense** d : {&impl_->X, &impl_->Y, &impl_->E})
+    if (*d) cholmod_free_dense(d, &impl_->common);
   if (impl_->L) cholmod_free_factor(&impl_->L, &impl_->common);
   if (impl_->A) cholmod_free_sparse(&impl_->A, &impl_->common);
   cholmod_finish(&impl_->common);
@@ -108,14 +113,13 @@ void CholmodSolver::solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) const {
   B.z = nullptr;
   B.xtype = CHOLMOD_REAL;
   B.dtype = CHOLMOD_DOUBLE;
-  cholmod_dense* X = nullptr;
+  int ok = 0;
   {
     const SingleThreadBlas single;
-    X = cholmod_solve(CHOLMOD_A, impl_->L, &B, &impl_->common);
+    ok = cholmod_solve2(CHOLMOD_A, impl_->L, &B, nullptr, &impl_->X, nullptr, &impl_->Y, &impl_->E, &impl_->common);
   }
-  if (!X) reg::fail("CHOLMOD solve failed (status " + std::to_string(impl_->common.status) + ")");
-  x = Eigen::Map<const Eigen::VectorXd>(static_cast<const double*>(X->x), b.size());
-  cholmod_free_dense(&X, &impl_->common);
+  if (!ok || !impl_->X) reg::fail("CHOLMOD solve failed (status " + std::to_string(impl_->common.status) + ")");
+  x = Eigen::Map<const Eigen::VectorXd>(static_cast<const double*>(impl_->X->x), b.size());
   ++solves_;
   solve_seconds_ += timer.seconds();
 }

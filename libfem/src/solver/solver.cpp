@@ -287,7 +287,9 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
       }
     }
     const double rref = std::max(r0, 1e-300);
-    bool conv = ok && (rn <= params.absolute_residual || rn <= params.residual_tolerance * rref);
+    const double rtol = lt < 1.0 - 1e-12 ? std::max(params.residual_tolerance, params.intermediate_residual_tolerance)
+                                         : params.residual_tolerance;
+    bool conv = ok && (rn <= params.absolute_residual || rn <= rtol * rref);
     bool need_factor = params.method == NonlinearMethod::Newton || params.reform_each_step || !have_factor;
     int it = 0;
     rn_prev = 0;
@@ -331,7 +333,7 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
         } else {
           eta = 0.5;
         }
-        eta = std::max({eta, 0.5 * params.residual_tolerance * rref / std::max(rn, 1e-300), 1e-10});
+        eta = std::max({eta, 0.5 * rtol * rref / std::max(rn, 1e-300), 1e-10});
         minus_R = -R;
         const CgResult cg = pcg(asmb.pattern(), K, chol, minus_R, eta, params.cg_max_iterations, delta);
         rec.cg_iterations += cg.iterations;
@@ -420,7 +422,7 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
                          "), step " + num(best_s) + ", |du| " + num(rec.increment_mm) + " mm, min J " + num(best_minJ) +
                          ", cg " + std::to_string(rec.cg_iterations) + ", factorisations " +
                          std::to_string(rec.factorisations) + ", " + num(step_timer.seconds()) + " s");
-      conv = rn <= params.residual_tolerance * rref || rn <= params.absolute_residual;
+      conv = rn <= rtol * rref || rn <= params.absolute_residual;
     }
     rec.iterations = it;
     rec.residual = rn;

@@ -20,7 +20,8 @@ class CholmodSolver {
   // Numeric factorisation of the matrix with `values` in pattern order. Returns false when the
   // matrix is not positive definite (or a pivot is not finite).
   bool factorise(const std::vector<double>& values);
-  // x = A⁻¹ b with the last successful factorisation.
+  // x = A⁻¹ b with the last successful factorisation. Reuses one workspace: not for concurrent
+  // calls on one solver.
   void solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) const;
   // Reciprocal condition estimate (min/max diagonal of L, squared) of the last factorisation.
   double rcond() const;

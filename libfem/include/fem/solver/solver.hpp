@@ -57,6 +57,11 @@ struct SolverParams {
   int max_iterations = 30;           // per load step
   int target_iterations = 8;         // per step; fewer grow the next step
   double residual_tolerance = 1e-6;  // relative to the step's first residual
+  // Load steps before the last (λ < 1) stop at this looser relative residual when it is larger
+  // (0: residual_tolerance everywhere). The intermediate states only seed the next step and
+  // hyperelastic equilibrium is path independent, so the λ = 1 state still meets
+  // residual_tolerance.
+  double intermediate_residual_tolerance = 0;
   double absolute_residual = 1e-9;   // Pa·mm²
   bool line_search = true;
   int max_line_search = 5;
