@@ -17,8 +17,9 @@ repeat=${3:-3}
 command -v ccx >/dev/null || bash "$here/../../scripts/setup.sh" --bench
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
+cores=$(nproc)
 export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
-echo "== before: $(uptime | sed 's/.*load/load/'), $(nproc) cores"
+echo "== before: $(uptime | sed 's/.*load/load/'), $cores cores"
 echo "== regfem tet4 (defaults) vs CalculiX C3D4, n=$n, 1 thread"
 nice -n 5 "$build/bin/bench-fem" --n "$n" --ccx --work "$work" | tee "$work/ccx_run.txt" | grep -v "^  step"
 ccx_cpu=$(sed -n 's/^calculix C3D4: .* \([0-9.]*\) s cpu$/\1/p' "$work/ccx_run.txt")

@@ -5,7 +5,7 @@
 // x = 0 clamped in all components, a dead shear traction (Pa, along +y) on the right face x = 48,
 // applied in equal load steps.
 //
-// Two out-of-plane conditions:
+// Three out-of-plane conditions:
 //  - PlaneStrain: uz = 0 at every node (the textbook 2-D plane-strain problem);
 //  - FreeSlab: the z faces are traction free (a 3-D slab). This is the problem the deal.II
 //    code-gallery "Quasi-static finite-strain compressible elasticity" program actually solves
@@ -14,9 +14,12 @@
 //    it probes uy at the top corner (48, 60, +0.5) of a 1 mm slab with 1 N on the 16 mm² face.
 //  - HalfSlab: the free slab's mirror-symmetric (planar) branch: the half thickness
 //    z ∈ [0, thickness/2] with uz = 0 on the mid-plane z = 0 and the face z = thickness/2 free.
+//    deal.II's hex grid is symmetric about the mid-plane, so its solution stays on this branch;
+//    regfem's Kuhn split is not, and its FreeSlab solve leaves the plane (tet10 4/side: 101
+//    load steps, 17.3 mm). tet10 16/side gives 14.311 mm against the reference 14.33.
 //
-// Outputs uy (mm) at the right-edge nodes (48, 52) and (48, 60), on the z = 0 and the
-// z = thickness faces.
+// Outputs uy (mm) at the right-edge nodes (48, 52) and (48, 60), on the z = 0 face and on the
+// other face (z = thickness; HalfSlab: thickness/2, the slab's free face).
 #include <string>
 
 #include "fem/material/material.hpp"
