@@ -74,6 +74,17 @@ TEST(LddmmDenseFlow, FftAgreesWithExactSumsToOnePercent) {
   // Backward through FFT as well.
   const auto bwd = reg::flow_grid(geo, grid, reg::FlowDirection::Backward, P, reg::null_progress());
   EXPECT_LT(bwd.relative_error, 0.01);
+  // The convolutions run in parallel, one work buffer per thread: the field is the same
+  // to the bit with 1 thread and with 3 (more threads than the machine's 2 cores).
+  const int threads = omp_get_max_threads();
+  std::vector<reg::DisplacementField> fields;
+  for (int t : {1, 3}) {
+    omp_set_num_threads(t);
+    fields.push_back(reg::flow_grid(geo, grid, reg::FlowDirection::Backward, P, reg::null_progress()).field);
+  }
+  omp_set_num_threads(threads);
+  EXPECT_EQ(fields[0].voxels, fields[1].voxels);
+  EXPECT_EQ(fields[0].voxels, bwd.field.voxels);
 }
 
 TEST(LddmmDenseFlow, ZeroOutsideMask) {

@@ -1,6 +1,7 @@
 #include "reg/lddmm/dense_flow.hpp"
 
 #include <fftw3.h>
+#include <omp.h>
 
 #include <algorithm>
 #include <cmath>
@@ -91,44 +92,65 @@ struct FftwFree {
 };
 
 // Splat + FFT convolution + trilinear interpolation of v_t on an axis-aligned periodic grid.
+//
+// A "field" is v_t of one geodesic state on the auxiliary grid, interleaved (v_x, v_y, v_z)
+// per grid point. compute() makes the fields of several states at once: every (state,
+// component) pair is one independent convolution (splat in landmark order, r2c transform,
+// product with the kernel spectrum, c2r transform), and the pairs run in parallel, one
+// work buffer per thread. FFTW plans are made once, in the constructor, serially (FFTW's
+// planner is not thread safe); the threads execute that one pair of plans on their own
+// buffers through the new-array interface (fftw_execute_dft_r2c/_c2r, thread safe; every
+// buffer comes from fftw_malloc, so all share the planned alignment). Each pair is computed
+// the same way whichever thread runs it, so the fields do not depend on the thread count.
 class FftVelocity {
  public:
+  using Field = std::vector<double>;
+
   FftVelocity(const GaussianKernel& k, const Eigen::Vector3d& lo, const std::array<int, 3>& n, double h,
-              bool deconvolve)
-      : n_(n), h_(h), lo_(lo) {
+              bool deconvolve, int buffers)
+      : n_(n), h_(h), inv_h_(1.0 / h), lo_(lo) {
     total_ = static_cast<std::size_t>(n[0]) * n[1] * n[2];
     nc_ = static_cast<std::size_t>(n[0] / 2 + 1) * n[1] * n[2];
-    real_.reset(static_cast<double*>(fftw_malloc(sizeof(double) * total_)));
-    spec_.reset(static_cast<fftw_complex*>(fftw_malloc(sizeof(fftw_complex) * nc_)));
-    forward_ = fftw_plan_dft_r2c_3d(n[2], n[1], n[0], real_.get(), spec_.get(), FFTW_ESTIMATE);
-    backward_ = fftw_plan_dft_c2r_3d(n[2], n[1], n[0], spec_.get(), real_.get(), FFTW_ESTIMATE);
+    for (int d = 0; d < 3; ++d) upper_[d] = n[d] - 1.000001;
+    for (int b = 0; b < std::max(buffers, 1); ++b) {
+      real_.emplace_back(static_cast<double*>(fftw_malloc(sizeof(double) * total_)));
+      spec_.emplace_back(static_cast<fftw_complex*>(fftw_malloc(sizeof(fftw_complex) * nc_)));
+      require(real_.back() && spec_.back(), "LDDMM dense flow: out of memory for the FFT grid");
+    }
+    forward_ = fftw_plan_dft_r2c_3d(n[2], n[1], n[0], real_[0].get(), spec_[0].get(), FFTW_ESTIMATE);
+    backward_ = fftw_plan_dft_c2r_3d(n[2], n[1], n[0], spec_[0].get(), real_[0].get(), FFTW_ESTIMATE);
     require(forward_ && backward_, "LDDMM dense flow: FFTW could not plan the transform");
     // Kernel on the periodic grid (minimum-image distances), its spectrum (real: k is even).
+    double* r = real_[0].get();
+#pragma omp parallel for schedule(static) if (total_ > 100000)
     for (int z = 0; z < n[2]; ++z)
       for (int y = 0; y < n[1]; ++y)
         for (int x = 0; x < n[0]; ++x) {
           const double dx = std::min(x, n[0] - x) * h, dy = std::min(y, n[1] - y) * h, dz = std::min(z, n[2] - z) * h;
-          real_.get()[index(x, y, z)] = k.value(dx * dx + dy * dy + dz * dz);
+          r[index(x, y, z)] = k.value(dx * dx + dy * dy + dz * dz);
         }
     fftw_execute(forward_);
+    // 1 / sinc⁴ per axis (trilinear splat ⊗ trilinear interpolation), tabulated.
+    std::array<std::vector<double>, 3> deconv;
+    for (int d = 0; d < 3; ++d) {
+      deconv[d].assign(static_cast<std::size_t>(n[d]), 1.0);
+      if (!deconvolve) continue;
+      for (int i = 0; i < n[d]; ++i) {
+        const double a = M_PI * std::min(i, n[d] - i) / n[d];
+        const double sinc = a == 0 ? 1.0 : std::sin(a) / a;
+        deconv[d][static_cast<std::size_t>(i)] = 1.0 / std::pow(sinc, 4);
+      }
+    }
     kernel_hat_.resize(nc_);
     const int hx = n[0] / 2 + 1;
+    const fftw_complex* s = spec_[0].get();
     for (int z = 0; z < n[2]; ++z)
       for (int y = 0; y < n[1]; ++y)
         for (int x = 0; x < hx; ++x) {
           const std::size_t q = static_cast<std::size_t>(x) + static_cast<std::size_t>(hx) * (y + static_cast<std::size_t>(n[1]) * z);
-          double value = spec_.get()[q][0] / static_cast<double>(total_);
-          if (deconvolve) {
-            const int f[3] = {x, std::min(y, n[1] - y), std::min(z, n[2] - z)};
-            for (int d = 0; d < 3; ++d) {
-              const double a = M_PI * f[d] / n[d];
-              const double sinc = a == 0 ? 1.0 : std::sin(a) / a;
-              value /= std::pow(sinc, 4);
-            }
-          }
-          kernel_hat_[q] = value;
+          kernel_hat_[q] = s[q][0] / static_cast<double>(total_) * deconv[0][static_cast<std::size_t>(x)] *
+                           deconv[1][static_cast<std::size_t>(y)] * deconv[2][static_cast<std::size_t>(z)];
         }
-    field_.assign(3 * total_, 0.0);
   }
   ~FftVelocity() {
     fftw_destroy_plan(forward_);
@@ -137,96 +159,146 @@ class FftVelocity {
   FftVelocity(const FftVelocity&) = delete;
   FftVelocity& operator=(const FftVelocity&) = delete;
 
-  // v_t on the grid from control points c and momenta p.
-  void compute(const FlatPoints& c, const FlatPoints& p) {
-    const long m = static_cast<long>(c.size() / 3);
-    for (int comp = 0; comp < 3; ++comp) {
-      double* r = real_.get();
-      std::fill(r, r + total_, 0.0);
-      for (long j = 0; j < m; ++j) {   // serial: a fixed summation order
-        int i0[3];
-        double f[3];
-        locate(&c[3 * j], i0, f);
-        for (int dz = 0; dz < 2; ++dz)
-          for (int dy = 0; dy < 2; ++dy)
-            for (int dx = 0; dx < 2; ++dx) {
-              const double w = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
-              r[index(wrap(i0[0] + dx, 0), wrap(i0[1] + dy, 1), wrap(i0[2] + dz, 2))] += w * p[3 * j + comp];
-            }
+  // fields[i] = v_t on the grid for geodesic state states[i] (control points c, momenta p).
+  void compute(const GeodesicStates& st, const std::vector<int>& states, const std::vector<Field*>& fields) {
+    const int tasks = 3 * static_cast<int>(states.size());
+    for (Field* f : fields) f->resize(3 * total_);
+    const int buffers = static_cast<int>(real_.size());
+#pragma omp parallel num_threads(std::min(buffers, tasks))
+    {
+      const int b = omp_get_thread_num();
+      double* r = real_[static_cast<std::size_t>(b)].get();
+      fftw_complex* s = spec_[static_cast<std::size_t>(b)].get();
+#pragma omp for schedule(dynamic, 1)
+      for (int t = 0; t < tasks; ++t) {
+        const int comp = t % 3;
+        const auto state = static_cast<std::size_t>(states[static_cast<std::size_t>(t / 3)]);
+        convolve(st.c[state], st.p[state], comp, r, s);
+        double* out = fields[static_cast<std::size_t>(t / 3)]->data() + comp;
+        for (std::size_t q = 0; q < total_; ++q) out[3 * q] = r[q];
       }
-      fftw_execute(forward_);
-      fftw_complex* s = spec_.get();
-      for (std::size_t q = 0; q < nc_; ++q) {
-        s[q][0] *= kernel_hat_[q];
-        s[q][1] *= kernel_hat_[q];
-      }
-      fftw_execute(backward_);
-      for (std::size_t q = 0; q < total_; ++q) field_[3 * q + static_cast<std::size_t>(comp)] = r[q];
     }
   }
-  void sample(const FlatPoints& x, FlatPoints& v) const {
-    const long n = static_cast<long>(x.size() / 3);
-    if (v.size() != x.size()) v.resize(x.size());   // every entry is written below
-    const double* field = field_.data();
-    const std::size_t sx = 3, sy = 3 * static_cast<std::size_t>(n_[0]), sz = sy * static_cast<std::size_t>(n_[1]);
-#pragma omp parallel for schedule(static) if (n > 20000)
-    for (long a = 0; a < n; ++a) {
-      int i0[3];
-      double f[3];
-      double* out = &v[3 * a];
-      if (!locate(&x[3 * a], i0, f)) {
-        out[0] = out[1] = out[2] = 0;
-        continue;
+
+  // v at one world point (trilinear); zero outside the grid.
+  void sample(const Field& field, const double* w, double* v) const {
+    double u[3];
+    for (int d = 0; d < 3; ++d) {
+      u[d] = (w[d] - lo_[d]) * inv_h_;
+      if (!(u[d] >= 0 && u[d] <= upper_[d])) {
+        v[0] = v[1] = v[2] = 0;
+        return;
       }
-      const double* b = field + 3 * index(i0[0], i0[1], i0[2]);
-      const double wx[2] = {1 - f[0], f[0]}, wy[2] = {1 - f[1], f[1]}, wz[2] = {1 - f[2], f[2]};
-      double acc0 = 0, acc1 = 0, acc2 = 0;
-      for (int dz = 0; dz < 2; ++dz)
-        for (int dy = 0; dy < 2; ++dy) {
-          const double wyz = wy[dy] * wz[dz];
-          const double* r = b + dz * sz + dy * sy;
-          for (int dx = 0; dx < 2; ++dx) {
-            const double w = wx[dx] * wyz;
-            acc0 += w * r[dx * sx];
-            acc1 += w * r[dx * sx + 1];
-            acc2 += w * r[dx * sx + 2];
-          }
-        }
-      out[0] = acc0;
-      out[1] = acc1;
-      out[2] = acc2;
     }
+    const int i0 = static_cast<int>(u[0]), j0 = static_cast<int>(u[1]), k0 = static_cast<int>(u[2]);
+    const double fx = u[0] - i0, fy = u[1] - j0, fz = u[2] - k0;
+    const double* b = field.data() + 3 * index(i0, j0, k0);
+    const std::size_t sy = 3 * static_cast<std::size_t>(n_[0]), sz = sy * static_cast<std::size_t>(n_[1]);
+    const double wy[2] = {1 - fy, fy}, wz[2] = {1 - fz, fz};
+    double acc0 = 0, acc1 = 0, acc2 = 0;
+    for (int dz = 0; dz < 2; ++dz)
+      for (int dy = 0; dy < 2; ++dy) {
+        const double wyz = wy[dy] * wz[dz];
+        const double* r = b + dz * sz + dy * sy;
+        const double w0 = (1 - fx) * wyz, w1 = fx * wyz;
+        acc0 += w0 * r[0] + w1 * r[3];
+        acc1 += w0 * r[1] + w1 * r[4];
+        acc2 += w0 * r[2] + w1 * r[5];
+      }
+    v[0] = acc0;
+    v[1] = acc1;
+    v[2] = acc2;
   }
-  std::size_t points() const { return total_; }
 
  private:
   std::array<int, 3> n_;
-  double h_;
+  double h_, inv_h_;
   Eigen::Vector3d lo_;
+  double upper_[3] = {0, 0, 0};
   std::size_t total_ = 0, nc_ = 0;
-  std::unique_ptr<double, FftwFree> real_;
-  std::unique_ptr<fftw_complex, FftwFree> spec_;
+  std::vector<std::unique_ptr<double, FftwFree>> real_;
+  std::vector<std::unique_ptr<fftw_complex, FftwFree>> spec_;
   fftw_plan forward_ = nullptr, backward_ = nullptr;
   std::vector<double> kernel_hat_;
-  std::vector<double> field_;   // interleaved (v_x, v_y, v_z) per grid point
 
   std::size_t index(int x, int y, int z) const {
     return static_cast<std::size_t>(x) + static_cast<std::size_t>(n_[0]) * (y + static_cast<std::size_t>(n_[1]) * z);
   }
   int wrap(int i, int d) const { return ((i % n_[d]) + n_[d]) % n_[d]; }
-  // Cell and fractions of a world point; false if outside the grid (then v = 0).
-  bool locate(const double* w, int i0[3], double f[3]) const {
-    bool inside = true;
-    for (int d = 0; d < 3; ++d) {
-      const double u = (w[d] - lo_[d]) / h_;
-      if (!(u >= 0 && u <= n_[d] - 1.000001)) inside = false;
-      const double uc = std::clamp(u, 0.0, n_[d] - 1.000001);
-      i0[d] = static_cast<int>(std::floor(uc));
-      f[d] = uc - i0[d];
+
+  // One component of v_t into r (work buffers r, s): splat, transform, filter, transform back.
+  void convolve(const FlatPoints& c, const FlatPoints& p, int comp, double* r, fftw_complex* s) const {
+    std::fill(r, r + total_, 0.0);
+    const long m = static_cast<long>(c.size() / 3);
+    for (long j = 0; j < m; ++j) {   // a fixed summation order
+      int i0[3];
+      double f[3];
+      for (int d = 0; d < 3; ++d) {
+        const double u = std::clamp((c[3 * j + d] - lo_[d]) * inv_h_, 0.0, upper_[d]);
+        i0[d] = static_cast<int>(u);
+        f[d] = u - i0[d];
+      }
+      for (int dz = 0; dz < 2; ++dz)
+        for (int dy = 0; dy < 2; ++dy)
+          for (int dx = 0; dx < 2; ++dx) {
+            const double w = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
+            r[index(wrap(i0[0] + dx, 0), wrap(i0[1] + dy, 1), wrap(i0[2] + dz, 2))] += w * p[3 * j + comp];
+          }
     }
-    return inside;
+    fftw_execute_dft_r2c(forward_, r, s);
+    for (std::size_t q = 0; q < nc_; ++q) {
+      s[q][0] *= kernel_hat_[q];
+      s[q][1] *= kernel_hat_[q];
+    }
+    fftw_execute_dft_c2r(backward_, s, r);
   }
 };
+
+// RK4 through the states as integrate() does, with v_t from the FFT fields, fused per
+// point: each step needs the fields of three states (t_n, t_n+½, t_n+1; the last is the
+// next step's first), and every point then takes its whole step in registers, so no
+// stage arrays are stored. Same arithmetic, in the same order, as integrate().
+void integrate_fft(FlatPoints& x, const GeodesicStates& st, FlowDirection dir, FftVelocity& fv, Progress* progress) {
+  const int steps = st.steps;
+  const double h = 1.0 / steps;
+  const double sign = dir == FlowDirection::Forward ? 1.0 : -1.0;
+  const long n = static_cast<long>(x.size() / 3);
+  FftVelocity::Field first, mid, last;
+  for (int s = 0; s < steps; ++s) {
+    const int nstep = dir == FlowDirection::Forward ? s : steps - 1 - s;
+    const int a = dir == FlowDirection::Forward ? 2 * nstep : 2 * nstep + 2;
+    const int b = dir == FlowDirection::Forward ? 2 * nstep + 2 : 2 * nstep;
+    if (s == 0) {
+      fv.compute(st, {a, 2 * nstep + 1, b}, {&first, &mid, &last});
+    } else {
+      std::swap(first, last);   // the previous step's end state
+      fv.compute(st, {2 * nstep + 1, b}, {&mid, &last});
+    }
+#pragma omp parallel for schedule(static) if (n > 20000)
+    for (long i = 0; i < n; ++i) {
+      double* p = &x[3 * static_cast<std::size_t>(i)];
+      double k[3], acc[3], y[3];
+      fv.sample(first, p, k);
+      for (int d = 0; d < 3; ++d) {
+        acc[d] = k[d];
+        y[d] = p[d] + 0.5 * h * sign * k[d];
+      }
+      fv.sample(mid, y, k);
+      for (int d = 0; d < 3; ++d) {
+        acc[d] += 2 * k[d];
+        y[d] = p[d] + 0.5 * h * sign * k[d];
+      }
+      fv.sample(mid, y, k);
+      for (int d = 0; d < 3; ++d) {
+        acc[d] += 2 * k[d];
+        y[d] = p[d] + h * sign * k[d];
+      }
+      fv.sample(last, y, k);
+      for (int d = 0; d < 3; ++d) p[d] += sign * h / 6.0 * (acc[d] + k[d]);
+    }
+    if (progress) progress->update(static_cast<double>(s + 1) / steps, "lddmm dense flow");
+  }
+}
 
 FlatPoints flat(const std::vector<Eigen::Vector3d>& p) {
   FlatPoints x;
@@ -292,18 +364,18 @@ DenseFlowResult flow_grid(const LddmmGeodesic& geodesic, const Geometry& grid, F
             "LDDMM dense flow: the FFT grid would have " + std::to_string(static_cast<long>(fft_points)) +
                 " points (sigma too small for the extent); use exact sums or raise fft_spacing_sigma");
 
-  // Grid points, flowed.
+  // Grid points, flowed (written in parallel: the pages are touched by the threads that use them).
+  const long nx = grid.size[0], ny = grid.size[1];
+  auto voxel_position = [&](std::size_t q) {
+    const long i = static_cast<long>(q) % nx, j = (static_cast<long>(q) / nx) % ny, k = static_cast<long>(q) / (nx * ny);
+    return grid.voxel_world(static_cast<int>(i), static_cast<int>(j), static_cast<int>(k));
+  };
   FlatPoints x(3 * g);
-  const long nx = grid.size[0], ny = grid.size[1], nz = grid.size[2];
 #pragma omp parallel for schedule(static)
-  for (long k = 0; k < nz; ++k)
-    for (long j = 0; j < ny; ++j)
-      for (long i = 0; i < nx; ++i) {
-        const std::size_t q = grid.linear_index(static_cast<int>(i), static_cast<int>(j), static_cast<int>(k));
-        const Eigen::Vector3d w = grid.voxel_world(static_cast<int>(i), static_cast<int>(j), static_cast<int>(k));
-        for (int d = 0; d < 3; ++d) x[3 * q + d] = w[d];
-      }
-  const FlatPoints x0 = x;
+  for (long q = 0; q < static_cast<long>(g); ++q) {
+    const Eigen::Vector3d w = voxel_position(static_cast<std::size_t>(q));
+    for (int d = 0; d < 3; ++d) x[3 * static_cast<std::size_t>(q) + static_cast<std::size_t>(d)] = w[d];
+  }
   DenseFlowResult result;
   result.method_used = method;
   if (method == FlowMethod::Exact) {
@@ -313,24 +385,19 @@ DenseFlowResult flow_grid(const LddmmGeodesic& geodesic, const Geometry& grid, F
               },
               &progress);
   } else {
-    FftVelocity fv(geodesic.kernel, lo, nfft, h, params.fft_deconvolve);
-    int cached = -1;
-    integrate(x, st.steps, direction,
-              [&](int s, const FlatPoints& xs, FlatPoints& v) {
-                if (s != cached) {
-                  fv.compute(st.c[static_cast<std::size_t>(s)], st.p[static_cast<std::size_t>(s)]);
-                  cached = s;
-                }
-                fv.sample(xs, v);
-              },
-              &progress);
+    // One work buffer per thread, at most the 9 convolutions of the first step.
+    FftVelocity fv(geodesic.kernel, lo, nfft, h, params.fft_deconvolve, std::min(omp_get_max_threads(), 9));
+    integrate_fft(x, st, direction, fv, &progress);
     result.report.details["fft_grid"] = {nfft[0], nfft[1], nfft[2]};
     result.report.details["fft_spacing_mm"] = h;
   }
   result.field = DisplacementField(grid);
-  for (std::size_t q = 0; q < g; ++q)
-    result.field.voxels[q] = Eigen::Vector3f(static_cast<float>(x[3 * q] - x0[3 * q]), static_cast<float>(x[3 * q + 1] - x0[3 * q + 1]),
-                                             static_cast<float>(x[3 * q + 2] - x0[3 * q + 2]));
+#pragma omp parallel for schedule(static)
+  for (long q = 0; q < static_cast<long>(g); ++q) {
+    const std::size_t a = static_cast<std::size_t>(q);
+    const Eigen::Vector3d u = Eigen::Vector3d(x[3 * a], x[3 * a + 1], x[3 * a + 2]) - voxel_position(a);
+    result.field.voxels[a] = u.cast<float>();
+  }
 
   // FFT against exact sums at a deterministic subsample of grid points.
   if (method == FlowMethod::Fft && params.error_samples > 0) {
@@ -341,7 +408,7 @@ DenseFlowResult flow_grid(const LddmmGeodesic& geodesic, const Geometry& grid, F
     for (std::size_t s = 0; s < count; ++s) {
       const std::size_t q = static_cast<std::size_t>((static_cast<unsigned long long>(s) * 2654435761ULL + g / 2) % g);
       ids.push_back(q);
-      pts.emplace_back(x0[3 * q], x0[3 * q + 1], x0[3 * q + 2]);
+      pts.push_back(voxel_position(q));
     }
     const auto exact = flow_points(geodesic, pts, direction);
     double max_err = 0, sum2 = 0, max_mag = 0;
