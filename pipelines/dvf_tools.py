@@ -214,12 +214,29 @@ def cmd_base_points(a):
     write_lm(a.output, lm)
 
 
+def vertex_normals(v, t):
+    """Area-weighted unit vertex normals of a triangle mesh (zero where a vertex has no face)."""
+    fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])  # length = 2 x area
+    n = np.zeros_like(v)
+    for c in range(3):
+        np.add.at(n, t[:, c], fn)
+    length = np.linalg.norm(n, axis=1)
+    return n / np.where(length > 0, length, 1.0)[:, None]
+
+
 def cmd_mesh_points(a):
-    v, _ = read_ply(a.mesh)
-    lm = {}
+    v, t = read_ply(a.mesh)
+    normals = vertex_normals(v, t) if a.normals else None
+    lm, nm = {}, {}
     for i in range(0, len(v), a.every):
+        if normals is not None and not normals[i].any():
+            continue  # an isolated vertex has no normal
         lm["%s_%d" % (a.prefix, i)] = v[i] + np.array(a.displacement)
+        if normals is not None:
+            nm["%s_%d" % (a.prefix, i)] = normals[i]
     write_lm(a.output, lm)
+    if a.normals:
+        write_lm(a.normals, nm)
 
 
 def cmd_pick(a):
@@ -422,6 +439,7 @@ def main():
     q = s.add_parser("mesh-points"); q.add_argument("mesh"); q.add_argument("output")
     q.add_argument("--prefix", default="fixed"); q.add_argument("--every", type=int, default=1)
     q.add_argument("--displacement", type=float, nargs=3, default=[0, 0, 0])
+    q.add_argument("--normals", help="also write the unit vertex normals (CSV name,nx,ny,nz) here")
     q = s.add_parser("pick"); q.add_argument("landmarks"); q.add_argument("output"); q.add_argument("names", nargs="+")
     q = s.add_parser("check-landmarks"); q.add_argument("prone"); q.add_argument("supine"); q.add_argument("names", nargs="+")
     q = s.add_parser("check-inside"); q.add_argument("volume"); q.add_argument("landmarks"); q.add_argument("name")

@@ -32,12 +32,8 @@
 # (t = lateral tilt, positive towards patient left). Materials: breast (fat, gland, tumour)
 # neo-Hookean μ, skin μ·SKIN_RATIO, pectoral muscle 2μ, bulk modulus 50× shear.
 # Tools from $REGFEM_BIN (default build/bin next to this script) or PATH.
-set -euo pipefail
-here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-BIN="${REGFEM_BIN:-$here/../build/bin}"
-PY="${REGFEM_PYTHON:-/usr/bin/python3}"
-T() { local t="$1"; shift; if [[ -x "$BIN/$t" ]]; then "$BIN/$t" "$@"; else "$t" "$@"; fi; }
-die() { echo "fe_synth: $*" >&2; exit 1; }
+# shellcheck source=lib/common.bash
+source "$(dirname "${BASH_SOURCE[0]}")/lib/common.bash" fe_synth
 number() { [[ "$2" =~ ^-?[0-9]+([.][0-9]*)?([eE][-+]?[0-9]+)?$ ]] || die "$1 '$2' is not a number"; }
 THREADS="${REGFEM_THREADS:-1}"
 

@@ -30,16 +30,14 @@
 # Exit status: 0 record written (tolerance met, or --accept-unmet), 3 record written but
 # tolerance not met, 1 bad input or a failing tool (no record).
 # Tools from $REGFEM_BIN (default build/bin beside this script) or PATH.
-set -euo pipefail
-here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-BIN="${REGFEM_BIN:-$here/../build/bin}"
-PY="${REGFEM_PYTHON:-/usr/bin/python3}"
-T() { local t="$1"; shift; if [[ -x "$BIN/$t" ]]; then "$BIN/$t" "$@"; else "$t" "$@"; fi; }
-die() { echo "gt-dvf: $*" >&2; exit 1; }
+
+# shellcheck source=lib/common.bash
+source "$(dirname "${BASH_SOURCE[0]}")/lib/common.bash" gt-dvf
 
 case_name="" prone_volume="" prone_skin="" supine="" lm_p="" lm_s="" output="" supine_mask="" fixed_surface=""
 grid=64 margin=10 tol_t=1.0 tol_n=2.0 sternal="sternoclavicular_left sternoclavicular_right lower_sternum"
-every=12 samples=4 max_attempts=4 accept_unmet=0 work="" threads=1 image_weight=1
+every=12 samples=4 max_attempts=4 accept_unmet=0 work="" threads=1 image_weight=1 sigma_scale=1
+nicp_landmark_weight=10 nicp_stiffness="" arap=30
 attributes=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -60,12 +58,16 @@ while [[ $# -gt 0 ]]; do
     --sternal) sternal="$2"; shift 2 ;;
     --every) every="$2"; shift 2 ;;
     --samples) samples="$2"; shift 2 ;;
+    --sigma-scale) sigma_scale="$2"; shift 2 ;;
+    --nicp-landmark-weight) nicp_landmark_weight="$2"; shift 2 ;;
+    --nicp-stiffness) nicp_stiffness="$2"; shift 2 ;;
+    --arap) arap="$2"; shift 2 ;;
     --max-attempts) max_attempts="$2"; shift 2 ;;
     --accept-unmet) accept_unmet=1; shift ;;
     --work) work="$2"; shift 2 ;;
     --attribute) attributes+=(--attribute "$2"); shift 2 ;;
     --threads) threads="$2"; shift 2 ;;
-    -h|--help) sed -n '2,36p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; exit 0 ;;
     *) die "unknown option $1 (see --help)" ;;
   esac
 done
@@ -139,10 +141,10 @@ T reg-fiducials "${Q[@]}" supine_aligned.ply --landmarks fid_in_s.csv --samples 
 # 4-5. Laplacian deformation (boundary loops fixed) and non-rigid ICP. NICP's source is the
 #      Laplacian result, whose control vertices already sit on the supine fiducials: they are
 #      pinned there (source = target = fid_s; prone positions would snap to wrong vertices).
-T reg-laplace "${Q[@]}" "$prone_skin" --source-landmarks fid_p.csv --target-landmarks fid_s.csv --fixed-boundary \
+T reg-laplace "${Q[@]}" "$prone_skin" --source-landmarks fid_p.csv --target-landmarks fid_s.csv --fixed-boundary --arap "$arap" \
   -o laplace.ply --report laplace.json
 T reg-nicp "${Q[@]}" --source laplace.ply --target supine_aligned.ply -o nicp.ply --reference-surface "$prone_skin" \
-  --source-landmarks fid_s.csv --target-landmarks fid_s.csv --landmark-weight 10 --output-source-points surf_p.csv \
+  --source-landmarks fid_s.csv --target-landmarks fid_s.csv --landmark-weight "$nicp_landmark_weight" ${nicp_stiffness:+--stiffness $nicp_stiffness} --output-source-points surf_p.csv \
   --output-target-points surf_s.csv --every "$every" --report nicp.json
 
 # 6. LDDMM landmarks: surface correspondences + nipple + tumour (+ fixed chest-wall points).
@@ -177,6 +179,7 @@ echo "[]" > attempts.json
 for row in "${attempt_settings[@]}"; do
   k=$((k + 1)); [[ $k -le $max_attempts ]] || break
   IFS='|' read -r w sig iters steps control <<< "$row"
+  sig=$(awk -v f="$sigma_scale" '{ for (i = 1; i <= NF; ++i) printf "%s%g", (i > 1 ? " " : ""), $i * f }' <<< "$sig")
   printf 'name,weight\nnipple,%s\ntumour,%s\n' "$w" "$w" > weights.csv
   t0=$SECONDS
   # shellcheck disable=SC2086

@@ -40,7 +40,7 @@ int main(int argc, char** argv) {
       "reg-lddmm --reference grid.nii.gz --source-landmarks prone.csv --target-landmarks supine.csv "
       "--weights w.csv --sigma 20 10 --time-steps 10 --output-forward u.nii.gz --output-backward v.nii.gz "
       "--report lddmm.json");
-  std::string reference, src_path, dst_path, weights_path, src_mask, dst_mask, out_fwd, out_bwd, out_detj, out_lm,
+  std::string reference, src_path, dst_path, weights_path, normals_path, src_mask, dst_mask, out_fwd, out_bwd, out_detj, out_lm,
       zero_mask, control = "auto", flow = "auto", integrator = "rk4";
   std::vector<double> sigmas{20.0}, sigma_weights;
   double image_weight = 1.0, regularity = 0.01, control_spacing = 0, tolerance = 1e-7, fft_spacing = 0.25,
@@ -51,6 +51,9 @@ int main(int argc, char** argv) {
   tool.app.add_option("--source-landmarks", src_path, "Source (prone) landmarks, CSV name,x,y,z mm")->required();
   tool.app.add_option("--target-landmarks", dst_path, "Target (supine) landmarks, CSV name,x,y,z mm")->required();
   tool.app.add_option("--weights", weights_path, "Per-landmark weights, CSV name,weight (missing names: 1)");
+  tool.app.add_option("--sliding-normals", normals_path,
+                      "Sliding landmarks, CSV name,nx,ny,nz: each named landmark is matched along that normal only "
+                      "(it may slide in the plane through its target), e.g. chest-wall points with target = source");
   tool.app.add_option("--source-mask", src_mask, "Source (prone) mask or SDF for the image term");
   tool.app.add_option("--target-mask", dst_mask, "Target (supine) mask or SDF for the image term");
   tool.app.add_option("--image-weight", image_weight, "Weight of the image term against the landmark term")->capture_default_str();
@@ -115,6 +118,21 @@ int main(int argc, char** argv) {
                        : control == "grid"      ? reg::ControlPointMode::Grid
                                                 : (reg::fail("--control-points must be auto, landmarks or grid"), reg::ControlPointMode::Auto);
     reg::LandmarkLddmm lddmm(P);
+    if (!normals_path.empty()) {
+      const reg::PointSet ns = reg::read_landmarks(normals_path);
+      std::map<std::string, Eigen::Vector3d> nm;
+      for (const auto& l : ns.points) nm[l.name] = l.position;
+      std::vector<Eigen::Vector3d> normals(mp.names.size(), Eigen::Vector3d::Zero());
+      std::size_t used = 0;
+      for (std::size_t i = 0; i < mp.names.size(); ++i)
+        if (auto it = nm.find(mp.names[i]); it != nm.end()) {
+          if (it->second.norm() == 0) reg::fail_file(normals_path, "landmark " + mp.names[i] + " has a zero normal");
+          normals[i] = it->second;
+          ++used;
+        }
+      if (used < nm.size()) tool.note("reg-lddmm: " + std::to_string(nm.size() - used) + " sliding normals name no matched landmark");
+      lddmm.sliding_normals(std::move(normals));
+    }
     reg::ImageF source_image;
     if (!src_mask.empty() || !dst_mask.empty()) {
       if (src_mask.empty() || dst_mask.empty()) reg::fail("the mask term needs both --source-mask and --target-mask");

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <random>
+#include <string>
 
 #include "reg/core/error.hpp"
 #include "reg/core/progress.hpp"
@@ -29,6 +30,20 @@ reg::LddmmGeodesic sample_geodesic(int m, double sigma, unsigned seed) {
   reg::LddmmGeodesic g{reg::GaussianKernel::single(sigma), 8, reg::Integrator::RK4, random_points(m, 20, seed),
                        random_points(m, 4, seed + 1)};
   return g;
+}
+
+// The objective's adjoint gradient at p0 against central finite differences.
+void expect_gradient_matches_fd(const reg::LddmmObjective& obj, const FlatPoints& p0, const std::string& what) {
+  FlatPoints g;
+  obj.evaluate(p0, &g);
+  const double eps = 1e-6;
+  for (std::size_t i = 0; i < p0.size(); ++i) {
+    FlatPoints a = p0, b = p0;
+    a[i] += eps;
+    b[i] -= eps;
+    const double fd = (obj.evaluate(a, nullptr) - obj.evaluate(b, nullptr)) / (2 * eps);
+    EXPECT_NEAR(g[i], fd, 1e-5 * (1 + std::abs(fd))) << what << " i=" << i;
+  }
 }
 
 TEST(LddmmDenseFlow, ForwardAndBackwardAreInverseAndDetJPositive) {
@@ -204,32 +219,13 @@ TEST(LddmmShooting, AdjointGradientMatchesFiniteDifferences) {
     const FlatPoints targets = random_points(5, 18, 9);
     const std::vector<double> w{1, 2, 0.5, 3, 1};
     reg::LddmmObjective obj(s, c, x, false, targets, w, 0.3);
-    const FlatPoints p0 = random_points(6, 4, 10);
-    FlatPoints g;
-    obj.evaluate(p0, &g);
-    const double eps = 1e-6;
-    for (std::size_t i = 0; i < p0.size(); ++i) {
-      FlatPoints a = p0, b = p0;
-      a[i] += eps;
-      b[i] -= eps;
-      const double fd = (obj.evaluate(a, nullptr) - obj.evaluate(b, nullptr)) / (2 * eps);
-      EXPECT_NEAR(g[i], fd, 1e-5 * (1 + std::abs(fd))) << reg::integrator_name(integ) << " i=" << i;
-    }
+    expect_gradient_matches_fd(obj, random_points(6, 4, 10), reg::integrator_name(integ));
   }
   // Dense (Joshi–Miller) mode: matching the control points themselves.
   const reg::GeodesicShooting s(reg::GaussianKernel::single(12.0), 8, reg::Integrator::RK4);
   const FlatPoints c = random_points(8, 15, 11), targets = random_points(8, 18, 12);
   reg::LddmmObjective obj(s, c, {}, true, targets, std::vector<double>(8, 1.5), 0.1);
-  const FlatPoints p0 = random_points(8, 3, 13);
-  FlatPoints g;
-  obj.evaluate(p0, &g);
-  for (std::size_t i = 0; i < p0.size(); ++i) {
-    FlatPoints a = p0, b = p0;
-    a[i] += 1e-6;
-    b[i] -= 1e-6;
-    const double fd = (obj.evaluate(a, nullptr) - obj.evaluate(b, nullptr)) / 2e-6;
-    EXPECT_NEAR(g[i], fd, 1e-5 * (1 + std::abs(fd)));
-  }
+  expect_gradient_matches_fd(obj, random_points(8, 3, 13), "landmark mode");
 }
 
 // One landmark: q̇ = k(0)p, ṗ = 0, so q1 = q0 + p0 and E = γ|p|²/2 + w|q0 + p − y|² has the
@@ -245,6 +241,30 @@ TEST(LandmarkLddmm, OneLandmarkAnalytic) {
   EXPECT_LT((p - expect).norm(), 1e-6);
   EXPECT_LT((r.deformed[0] - (s + expect)).norm(), 1e-6);
   EXPECT_TRUE(r.report.converged);
+}
+
+// A sliding landmark (normal n) is matched along n only: E = γ|p|²/2 + w((q0 + p − y)·n)²
+// has the minimiser p = 2w((y − q0)·n) n/(γ + 2w); the tangential part of y − q0 is ignored.
+TEST(LandmarkLddmm, SlidingLandmarkMovesAlongItsNormalOnly) {
+  reg::LandmarkLddmmParams P;
+  P.regularity = 0.5;
+  P.kernel = {{15.0, 1.0}};
+  const Eigen::Vector3d s(1, 2, 3), t(6, -2, 10), n(0, 0, 1);
+  const auto r = reg::LandmarkLddmm(P).sliding_normals({2.0 * n}).run({s}, {t}, {2.0}, reg::null_progress());
+  const Eigen::Vector3d p(r.geodesic.momenta[0], r.geodesic.momenta[1], r.geodesic.momenta[2]);
+  const Eigen::Vector3d expect = 2 * 2.0 * (t - s).dot(n) * n / (0.5 + 2 * 2.0);
+  EXPECT_LT((p - expect).norm(), 1e-6);
+  EXPECT_NEAR(r.errors_mm[0], (t - s).dot(n) * 0.5 / (0.5 + 2 * 2.0), 1e-6);   // the normal residual
+  EXPECT_EQ(r.report.details["sliding_landmarks"], 1);
+  // Normals: one per landmark, finite.
+  EXPECT_THROW(reg::LandmarkLddmm(P).sliding_normals({n, n}).run({s}, {t}, {}, reg::null_progress()), reg::Error);
+  EXPECT_THROW(reg::LandmarkLddmm(P).sliding_normals({Eigen::Vector3d(NAN, 0, 0)}), reg::Error);
+  // The objective's gradient with sliding points against finite differences (grid mode).
+  const reg::GeodesicShooting sh(reg::GaussianKernel::single(12.0), 6, reg::Integrator::RK4);
+  const FlatPoints c = random_points(6, 15, 21), x = random_points(4, 15, 22), targets = random_points(4, 18, 23);
+  reg::LddmmObjective obj(sh, c, x, false, targets, {1, 2, 0.5, 3}, 0.2);
+  obj.set_normals({0, 0, 1, 0, 0, 0, 0.6, 0.8, 0, 1, 0, 0});   // the second point is matched in full
+  expect_gradient_matches_fd(obj, random_points(6, 4, 24), "sliding");
 }
 
 TEST(LandmarkLddmm, MatchesLandmarksAndConservesHamiltonian) {

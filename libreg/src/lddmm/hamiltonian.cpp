@@ -12,6 +12,10 @@ namespace reg {
 // not depend on the thread count.
 namespace {
 
+// Rows below this much work (rows × columns) run on one thread: a parallel region costs
+// about as much as 10⁴ kernel evaluations.
+constexpr long kParallelWork = 50000;
+
 struct RowBuffers {
   std::vector<double> r2, g, g1, g2, tmp;
   explicit RowBuffers(long m, int derivatives)
@@ -20,55 +24,64 @@ struct RowBuffers {
         g1(derivatives >= 1 ? static_cast<std::size_t>(m) : 0),
         g2(derivatives >= 2 ? static_cast<std::size_t>(m) : 0),
         tmp(static_cast<std::size_t>(m)) {}
-  void row(const GaussianKernel& k, const double* y, const double* c, long m) {
-    detail::kernel_row(k, y, c, m, r2.data(), g.data(), g1.empty() ? nullptr : g1.data(), g2.empty() ? nullptr : g2.data(),
-                       tmp.data());
-  }
 };
+
+// Calls row(i, b) for i < n, b holding the kernel row of point y_i (y: 3n values) against
+// the m points c, and its derivatives with respect to r² up to `derivatives` (0..2).
+template <class Row>
+void for_each_row(const GaussianKernel& k, const double* y, long n, const double* c, long m, int derivatives, Row&& row) {
+#pragma omp parallel if (n * m > kParallelWork)
+  {
+    RowBuffers b(m, derivatives);
+#pragma omp for schedule(static)
+    for (long i = 0; i < n; ++i) {
+      detail::kernel_row(k, y + 3 * i, c, m, b.r2.data(), b.g.data(), b.g1.empty() ? nullptr : b.g1.data(),
+                         b.g2.empty() ? nullptr : b.g2.data(), b.tmp.data());
+      row(i, b);
+    }
+  }
+}
 
 // Structure-of-arrays copy of 3-vectors (unit-stride loops for the vectoriser).
 struct Soa {
-  std::vector<double> xv, yv, zv;
-  const double *x, *y, *z;
-  explicit Soa(const FlatPoints& f) {
-    const std::size_t n = f.size() / 3;
-    xv.resize(n);
-    yv.resize(n);
-    zv.resize(n);
-    for (std::size_t i = 0; i < n; ++i) {
-      xv[i] = f[3 * i];
-      yv[i] = f[3 * i + 1];
-      zv[i] = f[3 * i + 2];
+  std::vector<double> x, y, z;
+  explicit Soa(const FlatPoints& f) : x(f.size() / 3), y(f.size() / 3), z(f.size() / 3) {
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      x[i] = f[3 * i];
+      y[i] = f[3 * i + 1];
+      z[i] = f[3 * i + 2];
     }
-    x = xv.data();
-    y = yv.data();
-    z = zv.data();
   }
 };
+
+void store(FlatPoints& out, long i, double a, double b, double c) {
+  out[static_cast<std::size_t>(3 * i)] = a;
+  out[static_cast<std::size_t>(3 * i + 1)] = b;
+  out[static_cast<std::size_t>(3 * i + 2)] = c;
+}
+
+void add(FlatPoints& out, long i, double a, double b, double c) {
+  out[static_cast<std::size_t>(3 * i)] += a;
+  out[static_cast<std::size_t>(3 * i + 1)] += b;
+  out[static_cast<std::size_t>(3 * i + 2)] += c;
+}
 
 }  // namespace
 
 double hamiltonian(const GaussianKernel& k, const FlatPoints& q, const FlatPoints& p) {
   const long m = static_cast<long>(q.size() / 3);
-  double h = 0;
-  // Reduction over i in a fixed order per thread block is not thread-count independent;
-  // accumulate per row and sum serially instead.
+  const Soa ps(p);
+  // Per-row sums added serially: a reduction over threads would depend on their number.
   std::vector<double> row(static_cast<std::size_t>(m), 0.0);
-#pragma omp parallel if (m * m > 400000)
-  {
-    RowBuffers b(m, 0);
-#pragma omp for schedule(static)
-    for (long i = 0; i < m; ++i) {
-      const double* pi = &p[3 * i];
-      b.row(k, &q[3 * i], q.data(), m);
-      double s = 0;
-      for (long j = 0; j < m; ++j) {
-        const double* pj = &p[3 * j];
-        s += b.g[static_cast<std::size_t>(j)] * (pi[0] * pj[0] + pi[1] * pj[1] + pi[2] * pj[2]);
-      }
-      row[static_cast<std::size_t>(i)] = s;
-    }
-  }
+  for_each_row(k, q.data(), m, q.data(), m, 0, [&](long i, const RowBuffers& b) {
+    const double pi0 = p[3 * i], pi1 = p[3 * i + 1], pi2 = p[3 * i + 2];
+    const double* g = b.g.data();
+    double s = 0;
+#pragma omp simd reduction(+ : s)
+    for (long j = 0; j < m; ++j) s += g[j] * (pi0 * ps.x[j] + pi1 * ps.y[j] + pi2 * ps.z[j]);
+    row[static_cast<std::size_t>(i)] = s;
+  });
+  double h = 0;
   for (double r : row) h += r;
   return 0.5 * h;
 }
@@ -78,35 +91,25 @@ void hamiltonian_rhs(const GaussianKernel& k, const FlatPoints& q, const FlatPoi
   const long m = static_cast<long>(q.size() / 3);
   dq.assign(q.size(), 0.0);
   dp.assign(q.size(), 0.0);
-#pragma omp parallel if (m * m > 400000)
-  {
-    RowBuffers b(m, 1);
-#pragma omp for schedule(static)
-    for (long i = 0; i < m; ++i) {
-      const double* qi = &q[3 * i];
-      const double* pi = &p[3 * i];
-      b.row(k, qi, q.data(), m);
-      double v0 = 0, v1 = 0, v2 = 0, f0 = 0, f1 = 0, f2 = 0;
-      for (long j = 0; j < m; ++j) {
-        const double* qj = &q[3 * j];
-        const double* pj = &p[3 * j];
-        const double g = b.g[static_cast<std::size_t>(j)], g1 = b.g1[static_cast<std::size_t>(j)];
-        v0 += g * pj[0];
-        v1 += g * pj[1];
-        v2 += g * pj[2];
-        const double c = 2.0 * g1 * (pi[0] * pj[0] + pi[1] * pj[1] + pi[2] * pj[2]);
-        f0 += c * (qi[0] - qj[0]);
-        f1 += c * (qi[1] - qj[1]);
-        f2 += c * (qi[2] - qj[2]);
-      }
-      dq[3 * i] = v0;
-      dq[3 * i + 1] = v1;
-      dq[3 * i + 2] = v2;
-      dp[3 * i] = -f0;
-      dp[3 * i + 1] = -f1;
-      dp[3 * i + 2] = -f2;
+  const Soa qs(q), ps(p);
+  for_each_row(k, q.data(), m, q.data(), m, 1, [&](long i, const RowBuffers& b) {
+    const double qi0 = q[3 * i], qi1 = q[3 * i + 1], qi2 = q[3 * i + 2];
+    const double pi0 = p[3 * i], pi1 = p[3 * i + 1], pi2 = p[3 * i + 2];
+    const double *g = b.g.data(), *g1 = b.g1.data();
+    double v0 = 0, v1 = 0, v2 = 0, f0 = 0, f1 = 0, f2 = 0;
+#pragma omp simd reduction(+ : v0, v1, v2, f0, f1, f2)
+    for (long j = 0; j < m; ++j) {
+      v0 += g[j] * ps.x[j];
+      v1 += g[j] * ps.y[j];
+      v2 += g[j] * ps.z[j];
+      const double c = 2.0 * g1[j] * (pi0 * ps.x[j] + pi1 * ps.y[j] + pi2 * ps.z[j]);
+      f0 += c * (qi0 - qs.x[j]);
+      f1 += c * (qi1 - qs.y[j]);
+      f2 += c * (qi2 - qs.z[j]);
     }
-  }
+    store(dq, i, v0, v1, v2);
+    store(dp, i, -f0, -f1, -f2);
+  });
 }
 
 void hamiltonian_hessian_vector(const GaussianKernel& k, const FlatPoints& q, const FlatPoints& p,
@@ -117,49 +120,35 @@ void hamiltonian_hessian_vector(const GaussianKernel& k, const FlatPoints& q, co
   const long m = static_cast<long>(q.size() / 3);
   hq.assign(q.size(), 0.0);
   hp.assign(q.size(), 0.0);
-#pragma omp parallel if (m * m > 400000)
-  {
-    RowBuffers b(m, 2);
-#pragma omp for schedule(static)
-    for (long i = 0; i < m; ++i) {
-      const double* qi = &q[3 * i];
-      const double* pi = &p[3 * i];
-      const double* ei = &eq[3 * i];
-      const double* fi = &ep[3 * i];
-      b.row(k, qi, q.data(), m);
-      double a0 = 0, a1 = 0, a2 = 0, b0 = 0, b1 = 0, b2 = 0;
-      for (long j = 0; j < m; ++j) {
-        const double* qj = &q[3 * j];
-        const double* pj = &p[3 * j];
-        const double* ej = &eq[3 * j];
-        const double* fj = &ep[3 * j];
-        const double d0 = qi[0] - qj[0], d1 = qi[1] - qj[1], d2 = qi[2] - qj[2];
-        const double e0 = ei[0] - ej[0], e1 = ei[1] - ej[1], e2 = ei[2] - ej[2];
-        const std::size_t js = static_cast<std::size_t>(j);
-        const double g = b.g[js], g1 = b.g1[js], g2 = b.g2[js];
-        const double s = 2.0 * (d0 * e0 + d1 * e1 + d2 * e2);
-        const double pp = pi[0] * pj[0] + pi[1] * pj[1] + pi[2] * pj[2];
-        const double dpp = fi[0] * pj[0] + fi[1] * pj[1] + fi[2] * pj[2] + pi[0] * fj[0] + pi[1] * fj[1] +
-                           pi[2] * fj[2];
-        // δH_p_i
-        b0 += g1 * s * pj[0] + g * fj[0];
-        b1 += g1 * s * pj[1] + g * fj[1];
-        b2 += g1 * s * pj[2] + g * fj[2];
-        // δH_q_i = Σ_j 2 [ g'' s pp d + g' dpp d + g' pp e ]
-        const double cd = 2.0 * (g2 * s * pp + g1 * dpp);
-        const double ce = 2.0 * g1 * pp;
-        a0 += cd * d0 + ce * e0;
-        a1 += cd * d1 + ce * e1;
-        a2 += cd * d2 + ce * e2;
-      }
-      hq[3 * i] = a0;
-      hq[3 * i + 1] = a1;
-      hq[3 * i + 2] = a2;
-      hp[3 * i] = b0;
-      hp[3 * i + 1] = b1;
-      hp[3 * i + 2] = b2;
+  const Soa qs(q), ps(p), es(eq), fs(ep);
+  for_each_row(k, q.data(), m, q.data(), m, 2, [&](long i, const RowBuffers& b) {
+    const double qi0 = q[3 * i], qi1 = q[3 * i + 1], qi2 = q[3 * i + 2];
+    const double pi0 = p[3 * i], pi1 = p[3 * i + 1], pi2 = p[3 * i + 2];
+    const double ei0 = eq[3 * i], ei1 = eq[3 * i + 1], ei2 = eq[3 * i + 2];
+    const double fi0 = ep[3 * i], fi1 = ep[3 * i + 1], fi2 = ep[3 * i + 2];
+    const double *g = b.g.data(), *g1 = b.g1.data(), *g2 = b.g2.data();
+    double a0 = 0, a1 = 0, a2 = 0, b0 = 0, b1 = 0, b2 = 0;
+#pragma omp simd reduction(+ : a0, a1, a2, b0, b1, b2)
+    for (long j = 0; j < m; ++j) {
+      const double d0 = qi0 - qs.x[j], d1 = qi1 - qs.y[j], d2 = qi2 - qs.z[j];
+      const double e0 = ei0 - es.x[j], e1 = ei1 - es.y[j], e2 = ei2 - es.z[j];
+      const double s = 2.0 * (d0 * e0 + d1 * e1 + d2 * e2);
+      const double pp = pi0 * ps.x[j] + pi1 * ps.y[j] + pi2 * ps.z[j];
+      const double dpp = fi0 * ps.x[j] + fi1 * ps.y[j] + fi2 * ps.z[j] + pi0 * fs.x[j] + pi1 * fs.y[j] + pi2 * fs.z[j];
+      // δH_p_i
+      b0 += g1[j] * s * ps.x[j] + g[j] * fs.x[j];
+      b1 += g1[j] * s * ps.y[j] + g[j] * fs.y[j];
+      b2 += g1[j] * s * ps.z[j] + g[j] * fs.z[j];
+      // δH_q_i = Σ_j 2 [ g'' s pp d + g' dpp d + g' pp e ]
+      const double cd = 2.0 * (g2[j] * s * pp + g1[j] * dpp);
+      const double ce = 2.0 * g1[j] * pp;
+      a0 += cd * d0 + ce * e0;
+      a1 += cd * d1 + ce * e1;
+      a2 += cd * d2 + ce * e2;
     }
-  }
+    store(hq, i, a0, a1, a2);
+    store(hp, i, b0, b1, b2);
+  });
 }
 
 void kernel_velocity(const GaussianKernel& k, const FlatPoints& c, const FlatPoints& p, const FlatPoints& x,
@@ -167,25 +156,17 @@ void kernel_velocity(const GaussianKernel& k, const FlatPoints& c, const FlatPoi
   const long m = static_cast<long>(c.size() / 3), n = static_cast<long>(x.size() / 3);
   v.assign(x.size(), 0.0);
   const Soa ps(p);
-#pragma omp parallel if (n * m > 400000)
-  {
-    RowBuffers b(m, 0);
-#pragma omp for schedule(static)
-    for (long a = 0; a < n; ++a) {
-      b.row(k, &x[3 * a], c.data(), m);
-      double v0 = 0, v1 = 0, v2 = 0;
-      const double* g = b.g.data();
+  for_each_row(k, x.data(), n, c.data(), m, 0, [&](long a, const RowBuffers& b) {
+    const double* g = b.g.data();
+    double v0 = 0, v1 = 0, v2 = 0;
 #pragma omp simd reduction(+ : v0, v1, v2)
-      for (long j = 0; j < m; ++j) {
-        v0 += g[j] * ps.x[j];
-        v1 += g[j] * ps.y[j];
-        v2 += g[j] * ps.z[j];
-      }
-      v[3 * a] = v0;
-      v[3 * a + 1] = v1;
-      v[3 * a + 2] = v2;
+    for (long j = 0; j < m; ++j) {
+      v0 += g[j] * ps.x[j];
+      v1 += g[j] * ps.y[j];
+      v2 += g[j] * ps.z[j];
     }
-  }
+    store(v, a, v0, v1, v2);
+  });
 }
 
 void kernel_velocity_adjoint(const GaussianKernel& k, const FlatPoints& c, const FlatPoints& p,
@@ -209,56 +190,37 @@ void kernel_velocity_adjoint(const GaussianKernel& k, const FlatPoints& c, const
       wa_pack[static_cast<std::size_t>(3 * r + d)] = w[static_cast<std::size_t>(3 * active[static_cast<std::size_t>(r)] + d)];
     }
   const Soa ps(p), cs(c), xs(xa_pack), ws(wa_pack);
-#pragma omp parallel if (na * m > 400000)
-  {
-    RowBuffers b(std::max(m, na), 1);
-#pragma omp for schedule(static)
-    for (long r = 0; r < na; ++r) {
-      const double* xa = &xa_pack[static_cast<std::size_t>(3 * r)];
-      const double* wa = &wa_pack[static_cast<std::size_t>(3 * r)];
-      b.row(k, xa, c.data(), m);
-      double s0 = 0, s1 = 0, s2 = 0;
-      const double* g1 = b.g1.data();
-      const double w0 = wa[0], w1 = wa[1], w2 = wa[2], x0 = xa[0], x1 = xa[1], x2 = xa[2];
+  for_each_row(k, xa_pack.data(), na, c.data(), m, 1, [&](long r, const RowBuffers& b) {
+    const double* g1 = b.g1.data();
+    const double w0 = wa_pack[3 * r], w1 = wa_pack[3 * r + 1], w2 = wa_pack[3 * r + 2];
+    const double x0 = xa_pack[3 * r], x1 = xa_pack[3 * r + 1], x2 = xa_pack[3 * r + 2];
+    double s0 = 0, s1 = 0, s2 = 0;
 #pragma omp simd reduction(+ : s0, s1, s2)
-      for (long j = 0; j < m; ++j) {
-        const double t = 2.0 * g1[j] * (w0 * ps.x[j] + w1 * ps.y[j] + w2 * ps.z[j]);
-        s0 += t * (x0 - cs.x[j]);
-        s1 += t * (x1 - cs.y[j]);
-        s2 += t * (x2 - cs.z[j]);
-      }
-      const long a = active[static_cast<std::size_t>(r)];
-      gx[3 * a] += s0;
-      gx[3 * a + 1] += s1;
-      gx[3 * a + 2] += s2;
-    }
-#pragma omp for schedule(static)
     for (long j = 0; j < m; ++j) {
-      const double* cj = &c[3 * j];
-      const double* pj = &p[3 * j];
-      b.row(k, cj, xa_pack.data(), na);
-      double s0 = 0, s1 = 0, s2 = 0, r0 = 0, r1 = 0, r2 = 0;
-      const double* g = b.g.data();
-      const double* g1 = b.g1.data();
-      const double p0 = pj[0], p1 = pj[1], p2 = pj[2], c0 = cj[0], c1 = cj[1], c2 = cj[2];
-#pragma omp simd reduction(+ : s0, s1, s2, r0, r1, r2)
-      for (long r = 0; r < na; ++r) {
-        const double t = 2.0 * g1[r] * (ws.x[r] * p0 + ws.y[r] * p1 + ws.z[r] * p2);
-        s0 -= t * (xs.x[r] - c0);
-        s1 -= t * (xs.y[r] - c1);
-        s2 -= t * (xs.z[r] - c2);
-        r0 += g[r] * ws.x[r];
-        r1 += g[r] * ws.y[r];
-        r2 += g[r] * ws.z[r];
-      }
-      gc[3 * j] += s0;
-      gc[3 * j + 1] += s1;
-      gc[3 * j + 2] += s2;
-      gp[3 * j] += r0;
-      gp[3 * j + 1] += r1;
-      gp[3 * j + 2] += r2;
+      const double t = 2.0 * g1[j] * (w0 * ps.x[j] + w1 * ps.y[j] + w2 * ps.z[j]);
+      s0 += t * (x0 - cs.x[j]);
+      s1 += t * (x1 - cs.y[j]);
+      s2 += t * (x2 - cs.z[j]);
     }
-  }
+    add(gx, active[static_cast<std::size_t>(r)], s0, s1, s2);
+  });
+  for_each_row(k, c.data(), m, xa_pack.data(), na, 1, [&](long j, const RowBuffers& b) {
+    const double *g = b.g.data(), *g1 = b.g1.data();
+    const double p0 = p[3 * j], p1 = p[3 * j + 1], p2 = p[3 * j + 2], c0 = c[3 * j], c1 = c[3 * j + 1], c2 = c[3 * j + 2];
+    double s0 = 0, s1 = 0, s2 = 0, r0 = 0, r1 = 0, r2 = 0;
+#pragma omp simd reduction(+ : s0, s1, s2, r0, r1, r2)
+    for (long r = 0; r < na; ++r) {
+      const double t = 2.0 * g1[r] * (ws.x[r] * p0 + ws.y[r] * p1 + ws.z[r] * p2);
+      s0 -= t * (xs.x[r] - c0);
+      s1 -= t * (xs.y[r] - c1);
+      s2 -= t * (xs.z[r] - c2);
+      r0 += g[r] * ws.x[r];
+      r1 += g[r] * ws.y[r];
+      r2 += g[r] * ws.z[r];
+    }
+    add(gc, j, s0, s1, s2);
+    add(gp, j, r0, r1, r2);
+  });
 }
 
 }  // namespace reg

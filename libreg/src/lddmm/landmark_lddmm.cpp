@@ -43,10 +43,18 @@ double LddmmObjective::terminal(const ShootingState& z1, ShootingState* lambda, 
   FlatPoints* lm = lambda ? (match_controls_ ? &lambda->c : &lambda->x) : nullptr;
   double landmarks = 0;
   for (std::size_t i = 0; i < weights_.size(); ++i) {
+    const double r[3] = {m[3 * i] - targets_[3 * i], m[3 * i + 1] - targets_[3 * i + 1], m[3 * i + 2] - targets_[3 * i + 2]};
+    const double* n = normals_.empty() ? nullptr : &normals_[3 * i];
+    if (n && (n[0] != 0 || n[1] != 0 || n[2] != 0)) {   // sliding: the normal component only
+      const double rn = r[0] * n[0] + r[1] * n[1] + r[2] * n[2];
+      landmarks += weights_[i] * rn * rn;
+      if (lm)
+        for (int d = 0; d < 3; ++d) (*lm)[3 * i + d] = 2.0 * weights_[i] * rn * n[d];
+      continue;
+    }
     for (int d = 0; d < 3; ++d) {
-      const double r = m[3 * i + d] - targets_[3 * i + d];
-      landmarks += weights_[i] * r * r;
-      if (lm) (*lm)[3 * i + d] = 2.0 * weights_[i] * r;
+      landmarks += weights_[i] * r[d] * r[d];
+      if (lm) (*lm)[3 * i + d] = 2.0 * weights_[i] * r[d];
     }
   }
   double image = 0;
@@ -141,6 +149,15 @@ LandmarkLddmm& LandmarkLddmm::image_term(LddmmImageTerm term) {
   return *this;
 }
 
+LandmarkLddmm& LandmarkLddmm::sliding_normals(std::vector<Eigen::Vector3d> normals) {
+  for (auto& v : normals) {
+    require(v.allFinite(), "LDDMM: a sliding normal is not finite");
+    if (v.norm() > 0) v.normalize();
+  }
+  normals_ = std::move(normals);
+  return *this;
+}
+
 namespace {
 
 bool finite(const Eigen::Vector3d& v) { return v.allFinite(); }
@@ -173,6 +190,8 @@ LandmarkLddmmResult LandmarkLddmm::run(const std::vector<Eigen::Vector3d>& sourc
     wsum += w;
   }
   require(wsum > 0 || image_.has_value(), "LDDMM: all landmark weights are zero");
+  require(normals_.empty() || normals_.size() == source.size(),
+          "LDDMM: " + std::to_string(normals_.size()) + " sliding normals for " + std::to_string(source.size()) + " landmarks");
   require(P.regularity >= 0 && std::isfinite(P.regularity), "LDDMM: regularity must be >= 0");
   require(P.max_iterations >= 1, "LDDMM: max_iterations must be >= 1");
   const GaussianKernel kernel(P.kernel);
@@ -223,13 +242,15 @@ LandmarkLddmmResult LandmarkLddmm::run(const std::vector<Eigen::Vector3d>& sourc
   ControlPointMode mode = P.control_points;
   if (mode == ControlPointMode::Auto)
     mode = static_cast<int>(n) > P.auto_grid_above ? ControlPointMode::Grid : ControlPointMode::Landmarks;
-  FlatPoints control, passive, targets;
+  const auto normal_of = [&](std::size_t i) { return normals_.empty() ? Eigen::Vector3d::Zero().eval() : normals_[i]; };
+  FlatPoints control, passive, targets, normals;
   std::vector<double> wts;
+  int mixed_normals = 0;
   std::vector<int> owner(n);   // input landmark -> matched index
   bool match_controls = mode == ControlPointMode::Landmarks;
   if (match_controls) {
     // Merge coincident sources: their momenta would make K singular.
-    std::vector<Eigen::Vector3d> ms, mt;
+    std::vector<Eigen::Vector3d> ms, mt, mn;
     std::vector<double> mw, mcount;
     for (std::size_t i = 0; i < n; ++i) {
       int found = -1;
@@ -244,9 +265,14 @@ LandmarkLddmmResult LandmarkLddmm::run(const std::vector<Eigen::Vector3d>& sourc
         mt.push_back(target[i] * std::max(weights[i], 1e-300));
         mw.push_back(weights[i]);
         mcount.push_back(std::max(weights[i], 1e-300));
+        mn.push_back(normal_of(i));
       } else {
         owner[i] = found;
         ++result.merged_landmarks;
+        if (mn[static_cast<std::size_t>(found)] != normal_of(i)) {
+          mn[static_cast<std::size_t>(found)].setZero();   // disagreeing normals: matched in full
+          ++mixed_normals;
+        }
         mt[static_cast<std::size_t>(found)] += target[i] * std::max(weights[i], 1e-300);
         mw[static_cast<std::size_t>(found)] += weights[i];
         mcount[static_cast<std::size_t>(found)] += std::max(weights[i], 1e-300);
@@ -257,9 +283,13 @@ LandmarkLddmmResult LandmarkLddmm::run(const std::vector<Eigen::Vector3d>& sourc
       for (int d = 0; d < 3; ++d) {
         control.push_back(ms[j][d]);
         targets.push_back(t[d]);
+        normals.push_back(mn[j][d]);
       }
     }
     wts = mw;
+    if (mixed_normals > 0)
+      progress.message("LDDMM: warning: " + std::to_string(mixed_normals) +
+                       " merged landmark(s) had different sliding normals; matched in full");
     if (result.merged_landmarks > 0) {
       std::ostringstream o;
       o << "LDDMM: warning: merged " << result.merged_landmarks << " coincident source landmark(s) (closer than "
@@ -299,9 +329,11 @@ LandmarkLddmmResult LandmarkLddmm::run(const std::vector<Eigen::Vector3d>& sourc
         }
     for (std::size_t i = 0; i < n; ++i) {
       owner[i] = static_cast<int>(i);
+      const Eigen::Vector3d nv = normal_of(i);
       for (int d = 0; d < 3; ++d) {
         passive.push_back(source[i][d]);
         targets.push_back(target[i][d]);
+        normals.push_back(nv[d]);
       }
     }
     wts = weights;
@@ -314,9 +346,12 @@ LandmarkLddmmResult LandmarkLddmm::run(const std::vector<Eigen::Vector3d>& sourc
 
   LddmmObjective objective(shooting, control, passive, match_controls, targets, wts, P.regularity);
   if (image_ && !samples.empty()) objective.set_image_term(&*image_target, sample_values, image_first, image_->weight);
+  const bool sliding = std::any_of(normals.begin(), normals.end(), [](double v) { return v != 0; });
+  if (sliding) objective.set_normals(normals);
 
   // Start: minimiser of the linearised energy, (2 AᵀWA + γK) p = 2 AᵀW d, with A the kernel
-  // matrix from control points to matched points and d the landmark displacements.
+  // matrix from control points to matched points and d the landmark displacements (sliding
+  // points enter it matched in full: a start, corrected by L-BFGS).
   FlatPoints p0(control.size(), 0.0);
   if (P.linearised_start && m <= 2500) {
     const std::size_t nm = wts.size();
@@ -415,7 +450,8 @@ LandmarkLddmmResult LandmarkLddmm::run(const std::vector<Eigen::Vector3d>& sourc
     const FlatPoints& mpts = match_controls ? z1.c : z1.x;
     const std::size_t o = static_cast<std::size_t>(owner[i]);
     result.deformed[i] = Eigen::Vector3d(mpts[3 * o], mpts[3 * o + 1], mpts[3 * o + 2]);
-    result.errors_mm[i] = (result.deformed[i] - target[i]).norm();
+    const Eigen::Vector3d nv(normals[3 * o], normals[3 * o + 1], normals[3 * o + 2]);
+    result.errors_mm[i] = nv.isZero() ? (result.deformed[i] - target[i]).norm() : std::abs((result.deformed[i] - target[i]).dot(nv));
     max_err = std::max(max_err, result.errors_mm[i]);
     mean_err += result.errors_mm[i] / static_cast<double>(n);
   }
@@ -432,6 +468,7 @@ LandmarkLddmmResult LandmarkLddmm::run(const std::vector<Eigen::Vector3d>& sourc
   d["control_mode"] = match_controls ? "landmarks" : "grid";
   d["landmarks"] = n;
   d["merged_landmarks"] = result.merged_landmarks;
+  d["sliding_landmarks"] = sliding ? std::count_if(normals_.begin(), normals_.end(), [](const Eigen::Vector3d& v) { return v.norm() > 0; }) : 0;
   d["energy_initial"] = e_initial;
   d["energy"] = result.energy;
   d["regularity_term"] = result.regularity_term;

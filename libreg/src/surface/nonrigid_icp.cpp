@@ -231,16 +231,21 @@ NicpResult nonrigid_icp(const TriangleMesh& source_mm, const TriangleMesh& targe
         }
     }
   }
+  // f(iv, wd, h) for every vertex iv with a data (wv) or landmark weight, wd their sum,
+  // h = (v, 1) its homogeneous source position. Serial: a fixed summation order.
+  auto for_each_weighted = [&](const std::vector<double>& wv, auto&& f) {
+    for (std::size_t iv = 0; iv < static_cast<std::size_t>(n); ++iv) {
+      const double wd = wv[iv] + lm_weight[iv];
+      if (wd == 0) continue;
+      const Eigen::Vector3d& v = source.vertices[iv];
+      f(iv, wd, Eigen::Vector4d(v[0], v[1], v[2], 1.0));
+    }
+  };
   std::vector<Eigen::Matrix4d> acc(nb);
   auto assemble = [&](double alpha, const std::vector<double>& wv) {
     const double a2 = alpha * alpha;
     for (auto& b : acc) b.setZero();
-    for (long i = 0; i < n; ++i) {   // serial: a fixed summation order
-      const std::size_t iv = static_cast<std::size_t>(i);
-      const double wd = wv[iv] + lm_weight[iv];
-      if (wd == 0) continue;
-      const Eigen::Vector3d& v = source.vertices[iv];
-      const Eigen::Vector4d h(v[0], v[1], v[2], 1.0);
+    for_each_weighted(wv, [&](std::size_t iv, double wd, const Eigen::Vector4d& h) {
       const Eigen::Matrix4d hh = wd * h * h.transpose();
       for (int a = 0; a < vcount[iv]; ++a)
         for (int c = 0; c < vcount[iv]; ++c) {
@@ -249,7 +254,7 @@ NicpResult nonrigid_icp(const TriangleMesh& source_mm, const TriangleMesh& targe
           acc[static_cast<std::size_t>(vblock[iv][static_cast<std::size_t>(a * K + c)])] +=
               (vweight[iv][static_cast<std::size_t>(a)] * vweight[iv][static_cast<std::size_t>(c)]) * hh;
         }
-    }
+    });
     double* val = A.valuePtr();
     for (long k = 0; k < A.nonZeros(); ++k) val[k] = a2 * kval[static_cast<std::size_t>(k)];
 #pragma omp parallel for schedule(static)
@@ -334,17 +339,12 @@ NicpResult nonrigid_icp(const TriangleMesh& source_mm, const TriangleMesh& targe
       c_correspond += c1 - c0;
       Timer ts;
       Eigen::MatrixXd b = ridge_rhs(alpha);
-      for (long i = 0; i < n; ++i) {   // serial: a fixed summation order
-        const std::size_t iv = static_cast<std::size_t>(i);
-        const double wd = w[iv] + lm_weight[iv];
-        if (wd == 0) continue;
-        const Eigen::Vector3d& v = source.vertices[iv];
-        const Eigen::Vector4d h(v[0], v[1], v[2], 1.0);
+      for_each_weighted(w, [&](std::size_t iv, double, const Eigen::Vector4d& h) {
         const Eigen::RowVector3d rhs = w[iv] * U[iv].transpose() + lm_weight[iv] * lm_target[iv].transpose();
         const Eigen::Matrix<double, 4, 3> hr = h * rhs;
         for (int a = 0; a < vcount[iv]; ++a)
           b.block<4, 3>(4 * vnode[iv][static_cast<std::size_t>(a)], 0) += vweight[iv][static_cast<std::size_t>(a)] * hr;
-      }
+      });
       Eigen::MatrixXd Xn;
       if (direct) {
         std::vector<long> changed;

@@ -6,6 +6,9 @@
 //   E(p0) = γ·H(c0, p0) + Σ_i w_i |φ1(s_i) − t_i|² + λ_I · (1/S) Σ_s (T(φ1(x_s)) − A(x_s))²
 //
 //   s_i, t_i   source (prone) and target (supine) landmarks, mm; w_i ≥ 0 their weights
+//   (sliding landmarks, LandmarkLddmm::sliding_normals: the term is w_i ((φ1(s_i) − t_i)·n_i)²
+//   with a unit normal n_i, so s_i may move freely in the plane through t_i normal to n_i —
+//   a sliding surface such as the chest wall, with t_i = s_i, to first order in the slide)
 //   c0, p0     control points and their initial momenta (the unknowns), mm
 //   γ          `regularity` (dimensionless); H in mm² (see hamiltonian.hpp)
 //   A, T       source and target mask images (smoothed) or SDFs (mm), sampled at S points
@@ -79,6 +82,8 @@ class LddmmObjective {
   // target image; weight λ_I.
   void set_image_term(const ImageF* target, std::vector<double> source_values, std::size_t first_sample,
                       double weight);
+  // Unit normals of sliding matched points (3 per matched point; a zero vector: matched in full).
+  void set_normals(FlatPoints normals) { normals_ = std::move(normals); }
   double evaluate(const FlatPoints& p0, FlatPoints* gradient) const;
   struct Parts { double regularity = 0, landmarks = 0, image = 0; };
   Parts parts(const FlatPoints& p0) const;
@@ -90,6 +95,7 @@ class LddmmObjective {
   FlatPoints control_, passive_, targets_;
   bool match_controls_;
   std::vector<double> weights_;
+  FlatPoints normals_;   // empty: every point matched in full
   double regularity_;
   const ImageF* image_target_ = nullptr;
   std::vector<double> image_source_values_;
@@ -103,6 +109,12 @@ class LandmarkLddmm {
  public:
   explicit LandmarkLddmm(LandmarkLddmmParams params = {});
   LandmarkLddmm& image_term(LddmmImageTerm term);
+  // Sliding landmarks: one vector per landmark of the next run(); a non-zero vector n_i (any
+  // length, normalised here) matches landmark i along n_i only (see the energy above); a
+  // zero vector matches it in full. Coincident landmarks are merged only if their normals
+  // agree, else the merged one is matched in full (with a message). Its error in
+  // errors_mm is then |(φ1(s_i) − t_i)·n_i|.
+  LandmarkLddmm& sliding_normals(std::vector<Eigen::Vector3d> normals);
   // source, target: matched landmarks (mm, same count ≥ 1); weights: empty (all 1) or one
   // per landmark, ≥ 0 and not all zero. Throws reg::Error for mismatched sizes, NaN/Inf.
   LandmarkLddmmResult run(const std::vector<Eigen::Vector3d>& source, const std::vector<Eigen::Vector3d>& target,
@@ -112,6 +124,7 @@ class LandmarkLddmm {
  private:
   LandmarkLddmmParams params_;
   std::optional<LddmmImageTerm> image_;
+  std::vector<Eigen::Vector3d> normals_;
 };
 
 // Separable Gaussian smoothing of an image (σ in mm, per world axis of the grid).
