@@ -25,6 +25,11 @@
 #             [--sternal "sternoclavicular_left sternoclavicular_right lower_sternum"]
 #             [--every K] [--samples K] [--max-attempts N] [--accept-unmet] [--work DIR]
 #             [--attribute KEY=VALUE]... [--threads N]
+#             [--arap N] [--sigma-scale F] [--fixed-weight W] [--nicp-landmark-weight W] [--nicp-stiffness "A B ..."]
+#   --arap N: as-rigid-as-possible iterations of the Laplacian step (cap; default 30, stops earlier once an
+#     iteration moves the skin < 0.05 mm RMS; 0: linear Laplacian);
+#   --sigma-scale F: multiplies every attempt's LDDMM kernel widths (default 1: 30 + 15 mm first);
+#   --fixed-weight W: LDDMM weight of each chest-wall point (--fixed-surface; default 1).
 # Landmark CSVs (name,x,y,z mm RAS+) need, on BOTH sides: nipple, tumour, base_medial,
 # base_lateral, base_cranial, base_caudal and the sternal landmarks.
 # Exit status: 0 record written (tolerance met, or --accept-unmet), 3 record written but
@@ -37,7 +42,7 @@ source "$(dirname "${BASH_SOURCE[0]}")/lib/common.bash" gt-dvf
 case_name="" prone_volume="" prone_skin="" supine="" lm_p="" lm_s="" output="" supine_mask="" fixed_surface=""
 grid=64 margin=10 tol_t=1.0 tol_n=2.0 sternal="sternoclavicular_left sternoclavicular_right lower_sternum"
 every=12 samples=4 max_attempts=4 accept_unmet=0 work="" threads=1 image_weight=1 sigma_scale=1
-nicp_landmark_weight=10 nicp_stiffness="" arap=30
+nicp_landmark_weight=10 nicp_stiffness="" arap=30 fixed_weight=1
 attributes=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -62,6 +67,7 @@ while [[ $# -gt 0 ]]; do
     --nicp-landmark-weight) nicp_landmark_weight="$2"; shift 2 ;;
     --nicp-stiffness) nicp_stiffness="$2"; shift 2 ;;
     --arap) arap="$2"; shift 2 ;;
+    --fixed-weight) fixed_weight="$2"; shift 2 ;;
     --max-attempts) max_attempts="$2"; shift 2 ;;
     --accept-unmet) accept_unmet=1; shift ;;
     --work) work="$2"; shift 2 ;;
@@ -141,7 +147,7 @@ T reg-fiducials "${Q[@]}" supine_aligned.ply --landmarks fid_in_s.csv --samples 
 # 4-5. Laplacian deformation (boundary loops fixed) and non-rigid ICP. NICP's source is the
 #      Laplacian result, whose control vertices already sit on the supine fiducials: they are
 #      pinned there (source = target = fid_s; prone positions would snap to wrong vertices).
-T reg-laplace "${Q[@]}" "$prone_skin" --source-landmarks fid_p.csv --target-landmarks fid_s.csv --fixed-boundary --arap "$arap" \
+T reg-laplace "${Q[@]}" "$prone_skin" --source-landmarks fid_p.csv --target-landmarks fid_s.csv --fixed-boundary --arap "$arap" --arap-tolerance 0.05 \
   -o laplace.ply --report laplace.json
 T reg-nicp "${Q[@]}" --source laplace.ply --target supine_aligned.ply -o nicp.ply --reference-surface "$prone_skin" \
   --source-landmarks fid_s.csv --target-landmarks fid_s.csv --landmark-weight "$nicp_landmark_weight" ${nicp_stiffness:+--stiffness $nicp_stiffness} --output-source-points surf_p.csv \
@@ -169,10 +175,10 @@ n_landmarks=$(($(wc -l < src.csv) - 1))
 # Tolerance loop (seed Fig. 7.6): attempt k uses the k-th settings row.
 #   weight of nipple/tumour | kernel sigmas (mm) | L-BFGS cap | time steps | control points
 attempt_settings=(
-  "100|20 10|60|6|landmarks"
-  "300|20 10|120|8|landmarks"
-  "1000|15 7|200|10|landmarks"
-  "3000|12 6|300|12|landmarks"
+  "100|30 15|60|6|landmarks"
+  "300|30 15|120|8|landmarks"
+  "1000|22.5 10.5|200|10|landmarks"
+  "3000|18 9|300|12|landmarks"
 )
 met=0 k=0
 echo "[]" > attempts.json
@@ -181,6 +187,7 @@ for row in "${attempt_settings[@]}"; do
   IFS='|' read -r w sig iters steps control <<< "$row"
   sig=$(awk -v f="$sigma_scale" '{ for (i = 1; i <= NF; ++i) printf "%s%g", (i > 1 ? " " : ""), $i * f }' <<< "$sig")
   printf 'name,weight\nnipple,%s\ntumour,%s\n' "$w" "$w" > weights.csv
+  [[ -f fixed.csv ]] && tail -n +2 fixed.csv | cut -d, -f1 | sed "s/\$/,$fixed_weight/" >> weights.csv
   t0=$SECONDS
   # shellcheck disable=SC2086
   T reg-lddmm "${Q[@]}" --reference sdf_p.nii.gz --source-landmarks src.csv --target-landmarks dst.csv --weights weights.csv \

@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   bool fixed_boundary = false, uniform = false;
   double fixed_y_below = std::numeric_limits<double>::quiet_NaN(), soft_weight = 0, max_snap = 5.0;
   int arap = 0;
+  double arap_tolerance = 1e-3;
   tool.app.add_option("surface", surface, "Surface to deform (.ply .obj .stl .off)")->required();
   tool.app.add_option("--source-landmarks", src_path, "Control points on the surface (CSV name,x,y,z mm)")->required();
   tool.app.add_option("--target-landmarks", dst_path, "Their targets (CSV, same names)")->required();
@@ -34,7 +35,9 @@ int main(int argc, char** argv) {
   tool.app.add_option("--fixed-y-below", fixed_y_below, "Hold vertices with y < this (mm; RAS y = anterior) fixed, e.g. the chest-wall side");
   tool.app.add_option("--soft-weight", soft_weight, "Soft instead of hard control constraints with this weight (0: hard)");
   tool.app.add_flag("--uniform", uniform, "Uniform (graph) instead of cotangent weights");
-  tool.app.add_option("--arap", arap, "As-rigid-as-possible refinement iterations (local rotations)")->capture_default_str();
+  tool.app.add_option("--arap", arap, "As-rigid-as-possible refinement: cap on the local-rotation iterations (stops earlier at --arap-tolerance)")->capture_default_str();
+  tool.app.add_option("--arap-tolerance", arap_tolerance, "ARAP stops once an iteration moves the free vertices less (RMS, mm)")
+      ->capture_default_str();
   tool.app.add_option("--max-snap", max_snap, "Fail if a source landmark is farther than this from every vertex (mm)")->capture_default_str();
   return tool.run(argc, argv, [&] {
     reg::require_writable(output);
@@ -86,6 +89,7 @@ int main(int argc, char** argv) {
     reg::LaplacianParams P;
     P.uniform_weights = uniform;
     P.arap_iterations = arap;
+    P.arap_tolerance_mm = arap_tolerance;
     reg::LaplacianResult r;
     if (soft_weight > 0) {
       const reg::LaplacianDeformation lap(mesh, {}, fixed, P, control, std::vector<double>(control.size(), soft_weight));

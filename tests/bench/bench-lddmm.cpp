@@ -94,8 +94,12 @@ int run(int argc, char** argv) {
               landmarks, P.time_steps, reg::integrator_name(P.integrator), result.report.details["control_mode"].get<std::string>().c_str(),
               result.report.details["control_points"].dump().c_str(), P.control_spacing_mm);
   std::printf("    wall: optimise %.2f s (%d evaluations, %s) + FFT flow %.2f s = %.2f s   [goal <= 5 s on 2 cores]\n",
-              median(t_opt), result.report.iterations, result.report.converged ? "converged" : "cap reached", median(t_flow),
-              median(t_opt) + median(t_flow));
+              median(t_opt), result.report.iterations,
+              result.report.converged ? "converged: relative energy change below the tolerance"
+                                      : ("NOT converged: stopped at the evaluation cap " + std::to_string(P.max_iterations) +
+                                         " before the tolerance " + std::to_string(P.tolerance))
+                                            .c_str(),
+              median(t_flow), median(t_opt) + median(t_flow));
   std::printf("    CPU:  optimise %.2f s + FFT flow %.2f s = %.2f s (all threads; /2 = the wall time on 2 idle cores)\n",
               median(c_opt), median(c_flow), median(c_opt) + median(c_flow));
   std::printf("    landmark error mean %.3f mm, max %.3f mm; H drift %.2e; det J min %.3f\n", err_true,

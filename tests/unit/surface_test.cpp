@@ -176,6 +176,14 @@ TEST(LaplacianDeformation, ControlTargetsReachedDetailsKeptFactorOnce) {
   const reg::LaplacianDeformation arap(h, control, fixed, ap);
   const auto ra = arap.deform({h.vertices[0] + Eigen::Vector3d(10, 0, -10)});
   EXPECT_LT(ra.constraint_error_mm, 1e-12);
+  EXPECT_EQ(ra.report.iterations, 4);   // the cap: 3 steps move more than 1e-3 mm
+  EXPECT_FALSE(ra.report.converged);
+  // With a high cap ARAP stops at its tolerance (motion of an iteration < 1e-3 mm RMS).
+  ap.arap_iterations = 500;
+  const auto rc = reg::LaplacianDeformation(h, control, fixed, ap).deform({h.vertices[0] + Eigen::Vector3d(10, 0, -10)});
+  EXPECT_TRUE(rc.report.converged);
+  EXPECT_LT(rc.report.iterations, 501);
+  EXPECT_LT(rc.report.details["arap_last_motion_mm"].get<double>(), 1e-3);
 }
 
 TEST(LaplacianDeformationExtremes, DegenerateTrianglesAndMissingConstraints) {

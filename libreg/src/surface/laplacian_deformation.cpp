@@ -137,6 +137,8 @@ LaplacianResult LaplacianDeformation::deform(const std::vector<Eigen::Vector3d>&
   };
   scatter(Vf);
   // ARAP refinement: local rotations from the one-ring covariances, same factorisation.
+  int arap_done = 0;
+  double arap_motion = 0;
   for (int it = 0; it < params_.arap_iterations; ++it) {
     std::vector<Eigen::Matrix3d> S(n, Eigen::Matrix3d::Zero()), Ri(n);
     for (int k = 0; k < L_.outerSize(); ++k)
@@ -161,8 +163,12 @@ LaplacianResult LaplacianDeformation::deform(const std::vector<Eigen::Vector3d>&
         const std::size_t i = static_cast<std::size_t>(e.row()), j = static_cast<std::size_t>(e.col());
         b.row(r) += (-e.value() * 0.5 * (Ri[i] + Ri[j]) * (rest_.vertices[i] - rest_.vertices[j])).transpose();
       }
+    const Eigen::MatrixXd previous = Vf;
     Vf = solver_.solve(b + rhs_base);
     scatter(Vf);
+    ++arap_done;
+    arap_motion = nf > 0 ? std::sqrt((Vf - previous).squaredNorm() / static_cast<double>(nf)) : 0.0;
+    if (arap_motion < params_.arap_tolerance_mm) break;
   }
 
   // Figures.
@@ -184,8 +190,8 @@ LaplacianResult LaplacianDeformation::deform(const std::vector<Eigen::Vector3d>&
   for (const auto& v : out.mesh.vertices) finite = finite && v.allFinite();
   require(finite, "Laplacian deformation: the solve produced non-finite positions");
   out.report.filter = "laplacian-deformation";
-  out.report.converged = true;
-  out.report.iterations = 1 + params_.arap_iterations;
+  out.report.converged = params_.arap_iterations == 0 || arap_motion < params_.arap_tolerance_mm;
+  out.report.iterations = 1 + arap_done;
   out.report.residual = out.laplacian_change;
   out.report.seconds = timer.seconds();
   out.report.details = {{"vertices", n},
@@ -193,6 +199,8 @@ LaplacianResult LaplacianDeformation::deform(const std::vector<Eigen::Vector3d>&
                         {"control_vertices", control_.size()},
                         {"fixed_vertices", fixed_.size()},
                         {"soft_vertices", soft_.size()},
+                        {"arap_iterations", arap_done},
+                        {"arap_last_motion_mm", arap_motion},
                         {"weights", params_.uniform_weights ? "uniform" : "cotangent"},
                         {"clamped_cotangents", stats_.clamped_angles},
                         {"raised_weights", stats_.raised_weights},

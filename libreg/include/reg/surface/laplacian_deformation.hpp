@@ -32,7 +32,9 @@ struct LaplacianParams {
   bool uniform_weights = false;                  // graph Laplacian instead of cotangent
   CotangentOptions cotangent;                    // robustness of the cotangent weights
   LaplacianRotation rotation = LaplacianRotation::Global;
-  int arap_iterations = 0;                       // local-rotation refinements (0: none)
+  int arap_iterations = 0;                       // local-rotation refinements: the cap (0: none)
+  double arap_tolerance_mm = 1e-3;               // ARAP stops once an iteration moves the free
+                                                 // vertices by less than this (RMS, mm)
 };
 
 struct LaplacianResult {
