@@ -37,8 +37,12 @@ d = gaussian_filter(np.asarray(a.dataobj, np.float64), sig) - gaussian_filter(np
 print(f"{np.mean((d / 800.0) ** 2):.9g}")
 PY
 )
+# CPU (user + system) of this evaluation's tools so far: the children's line of bash's `times`.
+cpu() { times > "$out/times.txt"; }
+cpu_seconds() { awk 'function s(t){split(t, p, /[ms]/); return p[1] * 60 + p[2]} NR == 2 {print s($1) + s($2)}' "$out/times.txt"; }
 if [[ "${MRI2MRI_REGISTER:-1}" == 0 ]]; then
-  echo "{\"shape_mse\": $shape, \"fe_seconds\": $(awk -v a="$t0" -v b="$t1" 'BEGIN{print b-a}')}" > "$report.tmp"
+  cpu
+  echo "{\"shape_mse\": $shape, \"fe_seconds\": $(awk -v a="$t0" -v b="$t1" 'BEGIN{print b-a}'), \"cpu_seconds\": $(cpu_seconds)}" > "$report.tmp"
   mv "$report.tmp" "$report"
   exit 0
 fi
@@ -52,12 +56,13 @@ reg-ffd --quiet --fixed "$out/sim_supine.nii.gz" --moving "$vol/acquired_supine.
 t3=$(date +%s.%N)
 reg-decompose --quiet --model "$out/Tm.nii.gz" --residual "$out/Tr.nii.gz" --labels "$vol/phantom/prone_labels.nii.gz" \
   --label 2 --table "$out/table3.md" --report "$out/decompose.json" > /dev/null
-"$PY" - "$out/decompose.json" "$report" "$t0" "$t1" "$t2" "$t3" "$shape" <<'PY'
+cpu
+"$PY" - "$out/decompose.json" "$report" "$t0" "$t1" "$t2" "$t3" "$shape" "$(cpu_seconds)" <<'PY'
 import json, os, sys
 d = json.load(open(sys.argv[1]))
 t0, t1, t2, t3 = (float(v) for v in sys.argv[3:7])
 r = {"phi_mse_mm2": d["phi_mse_mm2"], "mean_tr_mm": d["T_r"]["magnitude"]["mean_mm"], "shape_mse": float(sys.argv[7]),
-     "fe_seconds": t1 - t0, "warp_seconds": t2 - t1, "registration_seconds": t3 - t2}
+     "fe_seconds": t1 - t0, "warp_seconds": t2 - t1, "registration_seconds": t3 - t2, "cpu_seconds": float(sys.argv[8])}
 tmp = sys.argv[2] + ".tmp"
 json.dump(r, open(tmp, "w"))
 os.replace(tmp, sys.argv[2])

@@ -12,8 +12,10 @@
 #   5. tables (θ* vs θ_true, landmark distances, T/T_m/T_r), verification, figures, VTU, summary.md
 # Usage: mri2mri.sh [--preset ci|demo|full] [--no-extra] [--volunteers "v1 v2"] [--cell-size MM]
 #                   [--ffd "REG-FFD ARGS"] [--max-evaluations N] [--shape-evaluations N] [--tag NAME]
-#                   [--stage2-step FRACTION] [--reuse-stage1] [--no-figures] OUT_DIR
-# --stage2-step: BOBYQA's first step in stage 2, as a fraction of the log θ range (default 0.05);
+#                   [--stage2-step FRACTION] [--stage2-xtol DLOG] [--reuse-stage1] [--no-figures] OUT_DIR
+# --stage2-step: BOBYQA's first step in stage 2, as a fraction of the log θ range (default 0.1);
+# --stage2-xtol: stage 2's smallest trust radius and tolerance in log θ (default 0.03, i.e. 3 % in θ):
+#   Φ_MSE is noisy below a few % steps (the registration), and a smaller radius only samples the noise;
 # --reuse-stage1: keep a finished stage 1 (TAG/fit-shape) and redo stage 2 only.
 # --finish: no further search: θ* is the best recorded evaluation of an interrupted run (stage 2,
 # else stage 1), whose evaluation folder becomes the final one when it holds a full evaluation.
@@ -25,7 +27,7 @@
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 PY="${REGFEM_PYTHON:-/usr/bin/python3}"
-preset=demo; extra=1; volunteers="v1 v2"; cell=""; ffd=""; maxeval=""; shape_eval=""; stage2_step=0.05; reuse_stage1=0; finish=0; tag=model; figures=1
+preset=demo; extra=1; volunteers="v1 v2"; cell=""; ffd=""; maxeval=""; shape_eval=""; stage2_step=0.1; stage2_xtol=0.03; reuse_stage1=0; finish=0; tag=model; figures=1
 while [[ $# -gt 1 ]]; do
   case "$1" in
     --preset) preset="$2"; shift 2 ;;
@@ -36,6 +38,7 @@ while [[ $# -gt 1 ]]; do
     --max-evaluations) maxeval="$2"; shift 2 ;;
     --shape-evaluations) shape_eval="$2"; shift 2 ;;
     --stage2-step) stage2_step="$2"; shift 2 ;;
+    --stage2-xtol) stage2_xtol="$2"; shift 2 ;;
     --reuse-stage1) reuse_stage1=1; shift ;;
     --finish) finish=1; shift ;;
     --tag) tag="$2"; shift 2 ;;
@@ -50,7 +53,7 @@ log() { echo "mri2mri: $*" >&2; }
 # Speed-accuracy presets: voxel size, truth and model FE cell sizes (mm), FFD settings, optimiser budget.
 case "$preset" in
   ci)   VOXEL="4 4 6";     TRUTH_CELL=10; CELL=15; FFD_ARGS="--spacing 16 --levels 2 --metric ncc --max-iterations 30"; SHAPE_EVAL=8;  MAXEVAL=5 ;;
-  demo) VOXEL="3 3 5";     TRUTH_CELL=7;  CELL=10; FFD_ARGS="--spacing 12 --levels 3 --metric ncc --max-iterations 40"; SHAPE_EVAL=14; MAXEVAL=12 ;;
+  demo) VOXEL="3 3 5";     TRUTH_CELL=7;  CELL=8;  FFD_ARGS="--spacing 12 --levels 3 --metric ncc --max-iterations 40"; SHAPE_EVAL=14; MAXEVAL=20 ;;
   full) VOXEL="1.5 1.5 2.5"; TRUTH_CELL=5; CELL=7; FFD_ARGS="--spacing 10 --levels 3 --metric ncc --max-iterations 80"; SHAPE_EVAL=20; MAXEVAL=25 ;;
   *) echo "mri2mri.sh: unknown preset $preset" >&2; exit 2 ;;
 esac
@@ -181,6 +184,7 @@ PY
     else "$here/mri2mri-eval.sh" "$M" "$tb_star" "$tm_star" "$F" "$F/objective.json"; fi
   else
   start=$(date +%s.%N)
+  times > "$M/times_start.txt"   # bash's own and its children's CPU (no fork: the builtin runs in this shell)
   if [[ $reuse_stage1 -eq 1 && -s "$M/fit-shape/best.txt" ]]; then
     log "$v/$tag: reusing stage 1 ($(tr '\n' ' ' < "$M/fit-shape/best.txt"))"
     rm -rf "$M/fit"; mkdir -p "$M/fit"
@@ -199,10 +203,14 @@ PY
   reg-optimise --quiet --param "theta_breast=${THETA_BOX%:*}:$tb0:log" --param "theta_muscle=${THETA_BOX%:*}:$tm0:log" \
     --evaluate "$here/mri2mri-eval.sh $M {theta_breast} {theta_muscle} {dir} {report}" --objective phi_mse_mm2 \
     --work-dir "$M/fit" --table "$M/fit/evaluations.md" --report "$M/fit/report.json" --initial-step "$stage2_step" \
-    --max-evaluations "$MAXEVAL" --xtol-rel 0.002 > "$M/fit/best.txt"
+    --max-evaluations "$MAXEVAL" --xtol-rel 0.002 --xtol-abs "$stage2_xtol" > "$M/fit/best.txt"
   end=$(date +%s.%N)
+  times > "$M/times_end.txt"
   tb_star=$(sed -n 's/^theta_breast=//p' "$M/fit/best.txt"); tm_star=$(sed -n 's/^theta_muscle=//p' "$M/fit/best.txt")
   awk -v a="$start" -v b="$end" 'BEGIN{printf "%.1f\n", b-a}' > "$M/fit/wall_seconds.txt"
+  # CPU (user + system) of both stages: the children's line of `times`, end minus start.
+  awk 'function s(t){split(t, p, /[ms]/); return p[1] * 60 + p[2]} FNR == 2 {c[NR > 2] = s($1) + s($2)}
+       END {printf "%.1f\n", c[1] - c[0]}' "$M/times_start.txt" "$M/times_end.txt" > "$M/fit/cpu_seconds.txt"
 
   # The final evaluation is the search's evaluation at θ* (cached work): its folder is reused.
   best_dir=$("$PY" -c 'import json, sys

@@ -35,16 +35,21 @@ print(f"# MRI-to-MRI experiment on phantom volunteers ({tag})\n")
 print("Seed 000 (Babarenda Gamage et al.) reproduced with known truth; every number below is measured by the "
       "pipeline's tools. The acquired supine images come from a finer FE mesh than the model's.\n")
 print("## Table 1: material parameters\n")
-print("| volunteer | θ_breast* (Pa) | true | error | θ_muscle* (Pa) | true | error | Φ_MSE(θ*) (mm²) | evaluations (failed) | stop | wall (s) |")
-print("|---|---|---|---|---|---|---|---|---|---|---|")
+print("| volunteer | θ_breast* (Pa) | true | error | θ_muscle* (Pa) | true | error | Φ_MSE(θ*) (mm²) | mean \\|T_r\\|(θ*) (mm) "
+      "| evaluations (failed) | stop | search wall (s) | search CPU (s) |")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 for v in volunteers:
     m = os.path.join(out, v, tag)
     tb, tm, TB, TM = (float(x) for x in open(os.path.join(m, "theta.txt")).read().split())
     fit = load(os.path.join(m, "fit", "report.json"))
     rows, ok, _ = fit_stats(m)
     wall = open(os.path.join(m, "fit", "wall_seconds.txt")).read().strip()
+    cpu_path = os.path.join(m, "fit", "cpu_seconds.txt")
+    cpu = open(cpu_path).read().strip() if os.path.exists(cpu_path) else "—"
+    mean_tr = load(os.path.join(m, "final", "objective.json")).get("mean_tr_mm", float("nan"))
     print(f"| {v} | {tb:.1f} | {TB:.0f} | {100 * (tb - TB) / TB:+.1f}% | {tm:.1f} | {TM:.0f} | {100 * (tm - TM) / TM:+.1f}% "
-          f"| {fit['residual']:.3g} | {len(rows)} ({len(rows) - len(ok)}) | {fit['details']['stop_reason']} | {wall} |")
+          f"| {fit['residual']:.3g} | {mean_tr:.2f} | {len(rows)} ({len(rows) - len(ok)}) | {fit['details']['stop_reason']} "
+          f"| {wall} | {cpu} |")
 
 print("\n## Table 2: landmark distances to the acquired supine positions (mm)\n")
 print("| volunteer | landmark | after T_m(θ*) | after T = T_r ∘ T_m |")
@@ -89,16 +94,16 @@ for v in volunteers:
     print(f"| {v} | {ver.get('rmse_mm', float('nan')):.3f} | {rec.get('mean_mm', float('nan')):.3f} | "
           f"{tot.get('mean_mm', float('nan')):.3f} | {mod.get('mean_mm', float('nan')):.3f} |")
 
-print("\n## Time per evaluation (median over the successful evaluations, wall s, shared 2-core machine)\n")
-print("| volunteer | FE solve | FE-warp | affine + FFD | model nodes | model tets |")
-print("|---|---|---|---|---|---|")
+print("\n## Time per stage-2 evaluation (median over the successful evaluations, s; wall on the shared 2-core machine, CPU = user + system)\n")
+print("| volunteer | FE solve | FE-warp | affine + FFD | CPU of the evaluation | model nodes | model tets |")
+print("|---|---|---|---|---|---|---|")
 for v in volunteers:
     m = os.path.join(out, v, tag)
     _, _, secs = fit_stats(m)
     q = load(os.path.join(m, "mesh_report.json"))["quality"]
-    med = lambda k: statistics.median(s[k] for s in secs) if secs else float("nan")
+    med = lambda k: statistics.median(s[k] for s in secs if k in s) if any(k in s for s in secs) else float("nan")
     print(f"| {v} | {med('fe_seconds'):.1f} | {med('warp_seconds'):.1f} | {med('registration_seconds'):.1f} | "
-          f"{q['nodes']} | {q['tets']} |")
+          f"{med('cpu_seconds'):.1f} | {q['nodes']} | {q['tets']} |")
 
 print("\n## Figures\n")
 for v in volunteers:

@@ -92,7 +92,12 @@ int main(int argc, char** argv) {
   tool.app.add_option("--table", table_path, "Markdown table of every evaluation");
   tool.app.add_option("--algorithm", algorithm, "bobyqa | cobyla | neldermead | subplex");
   tool.app.add_option("--max-evaluations", params.max_evaluations, "Cap on fresh evaluations")->check(CLI::PositiveNumber);
-  tool.app.add_option("--xtol-rel", params.xtol_rel, "Relative parameter tolerance");
+  tool.app.add_option("--xtol-rel", params.xtol_rel,
+                      "Relative parameter tolerance (BOBYQA: the final trust radius is this times the first step)");
+  tool.app.add_option("--xtol-abs", params.xtol_abs,
+                      "Absolute parameter tolerance in search coordinates (log NAME for log-scaled parameters; "
+                      "BOBYQA: the smallest trust radius, keep it above the objective's noise scale; 0: off)")
+      ->check(CLI::NonNegativeNumber);
   tool.app.add_option("--ftol-rel", params.ftol_rel, "Relative objective tolerance");
   tool.app.add_option("--initial-step", params.initial_step_fraction, "First step as a fraction of each range");
   tool.app.add_option("--on-failure", on_failure, "penalty (carry on away from failed points) | stop");

@@ -126,3 +126,31 @@ TEST(BoundedSearch, LogScaledParametersFindTheMinimumAndHitBoundsExactly) {
   bad.log_scale = true;
   EXPECT_THROW(minimise_bounded({bad}, logbowl, p, null_progress()), Error);
 }
+
+TEST(BoundedSearch, AbsoluteToleranceStopsAboveTheNoiseScale) {
+  // A registration-based Φ is noisy at small steps (docs/mri2mri.md). A narrow valley in log θ
+  // (along log θ_b = −log θ_m) with a rough term of amplitude 2e-3 that changes at every 1e-4
+  // of log θ: BOBYQA with the default tolerances shrinks its trust region into the roughness and
+  // spends the whole cap there; with xtol_abs = 0.02 (2 % in θ) it stops earlier, converged, and
+  // no further from the minimum (106, 190) than the roughness allows (±3 % here).
+  auto valley = [](const std::vector<double>& t, std::string&) -> std::optional<double> {
+    const double a = std::log(t[0] / 106.0), b = std::log(t[1] / 190.0);
+    const double along = (a - b) / std::sqrt(2.0), across = (a + b) / std::sqrt(2.0);
+    return 0.05 + 2.0 * along * along + 50.0 * across * across + 2e-3 * std::sin(1e4 * a) * std::cos(1e4 * b);
+  };
+  ParameterSpec sb{"theta_breast", 75, 750, 150}, sm{"theta_muscle", 75, 750, 150};
+  sb.log_scale = sm.log_scale = true;
+  BoundedSearchParams p;
+  p.max_evaluations = 60;
+  p.xtol_rel = 1e-6;
+  p.initial_step_fraction = 0.05;
+  const auto noisy = minimise_bounded({sb, sm}, valley, p, null_progress());
+  p.xtol_abs = 0.02;
+  const auto r = minimise_bounded({sb, sm}, valley, p, null_progress());
+  EXPECT_TRUE(r.report.converged) << r.stop_reason;
+  EXPECT_LT(r.report.iterations, noisy.report.iterations);
+  EXPECT_NEAR(std::log(r.best_theta[0] / 106.0), 0.0, 0.05);
+  EXPECT_NEAR(std::log(r.best_theta[1] / 190.0), 0.0, 0.05);
+  p.xtol_abs = -1;
+  EXPECT_THROW(minimise_bounded({sb, sm}, valley, p, null_progress()), Error);
+}

@@ -126,6 +126,7 @@ BoundedSearchResult minimise_bounded(const std::vector<ParameterSpec>& specs, co
                                      const BoundedSearchParams& params, Progress& progress) {
   require(!specs.empty(), "parameter search needs at least one parameter");
   require(params.max_evaluations >= 1, "parameter search needs max_evaluations >= 1");
+  require(params.xtol_abs >= 0, "parameter search needs xtol_abs >= 0");
   for (const auto& s : specs) {
     require(std::isfinite(s.lower) && std::isfinite(s.upper) && s.lower < s.upper,
             "parameter '" + s.name + "': lower bound must be below the upper bound");
@@ -151,6 +152,7 @@ BoundedSearchResult minimise_bounded(const std::vector<ParameterSpec>& specs, co
   opt.set_upper_bounds(hi);
   opt.set_initial_step(step);
   opt.set_xtol_rel(params.xtol_rel);
+  if (params.xtol_abs > 0) opt.set_xtol_abs(params.xtol_abs);
   opt.set_ftol_rel(params.ftol_rel);
   // The evaluation cap is enforced in evaluate(); give NLopt room for cached repeats.
   opt.set_maxeval(params.max_evaluations * 4);

@@ -33,7 +33,14 @@ enum class FailurePolicy { Penalty, Stop };
 struct BoundedSearchParams {
   SearchAlgorithm algorithm = SearchAlgorithm::Bobyqa;
   int max_evaluations = 40;            // cap on evaluations (cached repeats do not count)
-  double xtol_rel = 1e-3;              // stop when θ changes by less than this, relative
+  double xtol_rel = 1e-3;              // stop when θ changes by less than this, relative (BOBYQA: the
+                                       // final trust radius is xtol_rel × the initial step)
+  double xtol_abs = 0;                 // stop when every search coordinate (θ, or log θ for a log-scaled
+                                       // parameter) changes by less than this (0: off). For BOBYQA it is
+                                       // also the smallest trust-region radius: NLopt takes
+                                       // rhoend = max(xtol_rel·rhobeg, xtol_abs), so a tolerance above the
+                                       // objective's noise scale keeps the search out of the noise (a
+                                       // registration-based Φ is noisy at ~1 % steps: docs/mri2mri.md)
   double ftol_rel = 1e-6;              // stop when Φ changes by less than this, relative (1e-4
                                        // stops early where Φ hardly sees one parameter: bench-optimise)
   double initial_step_fraction = 0.2;  // first trust-region radius, as a fraction of the range
