@@ -18,7 +18,10 @@ command -v ccx >/dev/null || bash "$here/../../scripts/setup.sh" --bench
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 cores=$(nproc)
-export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
+# OMP_THREAD_LIMIT: CHOLMOD (SuiteSparse 5.12) hard-codes num_threads(4) in the parallel loops of
+# its supernodal factorisation, so without the limit a "one-thread" regfem run spins three more
+# OpenMP threads (13 % more CPU measured on n=32). The limit holds both programs to one thread.
+export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 OMP_THREAD_LIMIT=1
 echo "== before: $(uptime | sed 's/.*load/load/'), $cores cores"
 echo "== regfem tet4 (defaults) vs CalculiX C3D4, n=$n, 1 thread"
 nice -n 5 "$build/bin/bench-fem" --n "$n" --ccx --work "$work" | tee "$work/ccx_run.txt" | grep -v "^  step"
