@@ -2,6 +2,9 @@
 // Sparse symmetric positive-definite solves through CHOLMOD (SuiteSparse), supernodal LLᵀ.
 // The symbolic analysis (fill-reducing ordering, elimination tree, supernodes) is done once
 // per pattern and reused by every numeric factorisation.
+// Threads: CHOLMOD 3 (SuiteSparse 5.12) runs some loops of its supernodal factorisation with a
+// hard-coded num_threads(4), whatever OMP_NUM_THREADS says; set OMP_THREAD_LIMIT to the thread
+// count to hold it there (measured: 13 % less CPU for a one-thread solve of 98k tets).
 #include <Eigen/Core>
 #include <memory>
 #include <vector>
