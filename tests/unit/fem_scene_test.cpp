@@ -89,6 +89,11 @@ TEST(FemScene, BadValuesNameTheKey) {
   j["solver"]["element"] = "hex8";
   EXPECT_NE(error_of(j).find("solver.element: unknown element"), std::string::npos);
   j = base_scene();
+  j["solver"]["intermediate_residual_tolerance"] = 1e-3;
+  EXPECT_DOUBLE_EQ(parse_scene(j, "/x/scene.json").solver.intermediate_residual_tolerance, 1e-3);
+  j["solver"]["intermediate_residual_tolerance"] = -1;
+  EXPECT_NE(error_of(j).find("solver.intermediate_residual_tolerance: must be positive"), std::string::npos);
+  j = base_scene();
   j["materials"][0]["shear_modulus_pa"] = -1;
   EXPECT_NE(error_of(j).find("materials[0].shear_modulus_pa: must be positive"), std::string::npos);
   j = base_scene();
