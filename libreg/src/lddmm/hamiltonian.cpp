@@ -12,9 +12,10 @@ namespace reg {
 // not depend on the thread count.
 namespace {
 
-// Rows below this much work (rows × columns) run on one thread: a parallel region costs
-// about as much as 10⁴ kernel evaluations.
-constexpr long kParallelWork = 50000;
+// Rows below this much work (rows × columns) run on one thread. A lower threshold (5·10⁴,
+// tried in session 3) made the bench's 343-control-point shooting parallel but slower on the
+// loaded 2-core machine: a parallel region whose partner thread is descheduled waits for it.
+constexpr long kParallelWork = 400000;
 
 struct RowBuffers {
   std::vector<double> r2, g, g1, g2, tmp;
