@@ -141,7 +141,7 @@ int main(int argc, char** argv) {
           normals[i] = it->second;
           ++used;
         }
-      if (used < nm.size()) tool.note("reg-lddmm: " + std::to_string(nm.size() - used) + " sliding normals name no matched landmark");
+      if (used < nm.size()) tool.note(std::to_string(nm.size() - used) + " sliding normals name no matched landmark");
       lddmm.sliding_normals(std::move(normals));
     }
     reg::ImageF source_image;
