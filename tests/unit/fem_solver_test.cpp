@@ -238,6 +238,19 @@ TEST(FemExtremes, NoBoundaryConditionIsARigidBodyError) {
   EXPECT_NE(e2.find("3 rigid-body mode(s)"), std::string::npos) << e2;
 }
 
+TEST(FemExtremes, CutBackToTheUndeformedStateRecovers) {
+  // ν = 0.4999 tet10 in one full load step fails and cuts back to λ = 0. Regression: the
+  // diagonal shift the failed attempt needed used to carry over, and at u = 0 no shift is
+  // tried, so every retry failed at once ("not positive definite ... after 13 cutbacks").
+  FeModel m = gravity_box(ElementType::Tet10, 500, bulk_from_poisson(500, 0.4999));
+  SolverParams p;
+  p.initial_load_step = 1.0;
+  const SolveResult r = solve(m, p, reg::null_progress());
+  ASSERT_TRUE(r.converged) << r.failure;
+  EXPECT_GT(r.report.details["cutbacks"].get<int>(), 0);
+  EXPECT_TRUE(r.u.allFinite());
+}
+
 TEST(FemExtremes, NearlyIncompressibleConverges) {
   // ν = 0.4999 (K/μ ≈ 1.7e4) under gravity, all three elements: converges, no NaN.
   const double mu = 500, K = bulk_from_poisson(mu, 0.4999);

@@ -200,7 +200,8 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
     bfgs.clear();
     // Newton–Krylov only needs a positive definite preconditioner: once a shift was needed,
     // start the next refresh at that shift instead of paying for failing factorisations.
-    const double start = krylov ? last_shift : 0.0;
+    // At u = 0 no shift is tried (the undeformed tangent must be SPD), so start unshifted there.
+    const double start = krylov && !u.isZero(0) ? last_shift : 0.0;
     bool done = false;
     if (start == 0.0) {
       ++rec.factorisations;
@@ -449,6 +450,7 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
                        num(step_timer.seconds()) + " s)");
       dl *= 0.5;
       have_factor = false;  // the factor belongs to a rejected state
+      last_shift = 0;       // and so does the shift it needed
       if (dl < params.min_load_step) {
         res.failure = "cannot continue past load factor " + num(lambda) + ": " + why + " (step below " +
                       num(params.min_load_step) + " after " + std::to_string(cutbacks) + " cutbacks)";

@@ -51,17 +51,19 @@ std::string to_string(NonlinearMethod method);
 
 struct SolverParams {
   NonlinearMethod method = NonlinearMethod::NewtonKrylov;
-  double initial_load_step = 0.25;  // first Δλ
+  double initial_load_step = 0.5;   // first Δλ (cut back on failure; 0.25 cost 25 % more CPU on the bench)
   double min_load_step = 1e-4;      // smallest Δλ before giving up
   double max_load_step = 1.0;
   int max_iterations = 30;           // per load step
   int target_iterations = 8;         // per step; fewer grow the next step
   double residual_tolerance = 1e-6;  // relative to the step's first residual
   // Load steps before the last (λ < 1) stop at this looser relative residual when it is larger
-  // (0: residual_tolerance everywhere). The intermediate states only seed the next step and
-  // hyperelastic equilibrium is path independent, so the λ = 1 state still meets
-  // residual_tolerance.
-  double intermediate_residual_tolerance = 0;
+  // (set it to residual_tolerance for full accuracy at every step). Only the λ = 1 state is
+  // written, the intermediate states just seed the next step, and hyperelastic equilibrium is
+  // path independent, so the λ = 1 state still meets residual_tolerance. A path-dependent
+  // model (viscoelasticity, contact) must tighten this. With 0.5 above: 21x less CPU than
+  // CalculiX on the bench instead of 16x (docs/fem.md).
+  double intermediate_residual_tolerance = 1e-3;
   double absolute_residual = 1e-9;   // Pa·mm²
   bool line_search = true;
   int max_line_search = 5;
