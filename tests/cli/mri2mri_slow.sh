@@ -20,14 +20,21 @@ out = sys.argv[1]
 m = out + "/v1/model"
 tb, tm, TB, TM = (float(x) for x in open(m + "/theta.txt").read().split())
 # Stage 1 (shape misfit) lands near θ_true; stage 2 (2 evaluations) cannot move it far.
-assert abs(tb - TB) / TB < 0.2, (tb, TB)
-assert abs(tm - TM) / TM < 0.35, (tm, TM)
+# Measured on the current main: θ* −5.6 % / −0.4 %, Φ 0.64 mm², T vs truth 0.82 mm (docs/mri2mri.md).
+assert abs(tb - TB) / TB < 0.15, (tb, TB)
+assert abs(tm - TM) / TM < 0.25, (tm, TM)
 rows = json.load(open(m + "/fit/evaluations.json"))
 assert rows and all(r["ok"] for r in rows), rows
+# Every evaluation records its wall and CPU time; the search its stop reason and CPU.
+for r in rows:
+    o = json.load(open(r["dir"] + "/objective.json"))
+    assert o["cpu_seconds"] > 0 and o["fe_seconds"] > 0 and o["registration_seconds"] > 0, o
+assert json.load(open(m + "/fit/report.json"))["details"]["stop_reason"], "no stop reason"
+assert float(open(m + "/fit/cpu_seconds.txt").read()) > 0
 obj = json.load(open(m + "/final/objective.json"))
-assert 0 <= obj["phi_mse_mm2"] < 4.0, obj          # no extra deformation: |T_r| small
+assert 0 <= obj["phi_mse_mm2"] < 2.0, obj          # no extra deformation: |T_r| small
 tot = json.load(open(m + "/final/total_error.json"))["field"]
-assert tot["mean_mm"] < 3.0, tot                    # T = T_r ∘ T_m against the true motion
+assert tot["mean_mm"] < 2.0, tot                    # T = T_r ∘ T_m against the true motion
 d = json.load(open(m + "/final/decompose.json"))
 assert d["T_m"]["magnitude"]["mean_mm"] > 10, d     # a real prone→supine motion was modelled
 summary = open(out + "/summary-model.md").read()
