@@ -46,10 +46,11 @@ PY
 bash "$P/mri2mri-eval.sh" "$M" 75 750 "$scratch/corner" "$scratch/corner/objective.json" > "$scratch/corner.log" 2>&1
 "$PY" -c "import json,math,sys; r=json.load(open(sys.argv[1])); assert math.isfinite(r['phi_mse_mm2']), r" "$scratch/corner/objective.json"
 
-# An FE solve that fails inside the optimiser (θ_breast 20 Pa: the solve cannot reach full gravity):
+# An FE solve that fails inside the optimiser (θ_breast 8 Pa: the solve cannot reach full gravity;
+# 20 Pa solves since the cutback fix):
 # the evaluation is recorded as failed with fem-solve's message and the search stops cleanly.
 mkdir -p "$scratch/fail"
-if reg-optimise --quiet --param theta_breast=15:25:20 --param theta_muscle=150:250:190 \
+if reg-optimise --quiet --param theta_breast=5:10:8 --param theta_muscle=150:250:190 \
     --evaluate "$P/mri2mri-eval.sh $M {theta_breast} {theta_muscle} {dir} {report}" --objective phi_mse_mm2 \
     --work-dir "$scratch/fail" --table "$scratch/fail/table.md" --report "$scratch/fail/report.json" \
     --max-evaluations 3 --on-failure stop > "$scratch/fail/best.txt" 2> "$scratch/fail/err.txt"; then
