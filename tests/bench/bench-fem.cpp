@@ -91,10 +91,11 @@ int main(int argc, char** argv) {
   int n = 32, repeat = 1;
   bool run_ccx = false;
   std::string work = "bench-fem-work", method = "newton-krylov", element = "tet4", ccx = "ccx";
-  double tol = 1e-6, step = 0.25, ratio = 0.9, cgal_size = 0;
+  const fem::SolverParams defaults;
+  double tol = 1e-6, step = defaults.initial_load_step, ratio = 0.9, cgal_size = 0;
   int updates = 20;
   bool no_reform = false, p_elem = false;
-  double p_scale = 1.0, inter_tol = 0;
+  double p_scale = 1.0, inter_tol = defaults.intermediate_residual_tolerance;
   bool trace = false;
   int cg_refresh = 25;
   app.add_option("--n", n, "Hexes along x and y (n·n·n/2·6 tets; 32 → 98,304)");

@@ -2,10 +2,10 @@
 # regfem vs CalculiX (calculix-ccx) on the gravity-loaded half-ellipsoid breast of issue 5:
 # same mesh, C3D4 vs tet4, NEO HOOKE, NLGEOM, *DLOAD GRAV, both on one thread, niced (-n 5).
 # CalculiX runs once (minutes on n=32); regfem runs REPEAT times per configuration (median):
-#   default      the solver defaults (4 load steps of 0.25 growing, tolerance 1e-6 on every step)
-#   tuned        solver.initial_load_step 0.5 and solver.intermediate_residual_tolerance 1e-3
-#                (the λ = 1 state still converges to 1e-6: hyperelastic equilibrium is path
-#                independent, so the intermediate states only seed the next step)
+#   default      the solver defaults: first load step 0.5, intermediate steps to 1e-3 relative
+#                residual (the λ = 1 state still converges to 1e-6: hyperelastic equilibrium is
+#                path independent, so the intermediate states only seed the next step)
+#   strict       the session-2 defaults: first step 0.25, tolerance 1e-6 on every step
 # Prints max |u|, nodal differences, wall and CPU seconds side by side, the CPU ratios, and the
 # load average before and after. The machine is shared and noisy: read the CPU-time ratio.
 #   tests/bench/fem.sh [BUILD_DIR] [N] [REPEAT]     N=32: 98,304 tets (the issue's ~100k)
@@ -38,6 +38,6 @@ run() {  # label bench-fem options...
 }
 echo "== regfem tet4, defaults, median of $repeat"
 run default
-echo "== regfem tet4, tuned (--initial-step 0.5 --intermediate-tolerance 1e-3), median of $repeat"
-run tuned --initial-step 0.5 --intermediate-tolerance 1e-3
+echo "== regfem tet4, strict (--initial-step 0.25 --intermediate-tolerance 1e-6), median of $repeat"
+run strict --initial-step 0.25 --intermediate-tolerance 1e-6
 echo "== after: $(uptime | sed 's/.*load/load/')"
