@@ -8,8 +8,8 @@ out="${1:-$root/out/demo}"
 REGFEM_BUILD_DIR="$root/build" "$root/scripts/build.sh"
 export PATH="$root/build/bin:$PATH"
 mkdir -p "$out"
-# The main job: the prone->supine MRI-to-MRI experiment (seed 000, issue 7), about 6 minutes on
-# 2 cores. REGFEM_DEMO=foundation runs the shorter known-warp recovery instead.
+# The main job: the prone->supine MRI-to-MRI experiment (seed 000, issue 7), about 2 minutes on
+# 2 idle cores. REGFEM_DEMO=foundation runs the shorter known-warp recovery instead.
 if [[ "${REGFEM_DEMO:-mri2mri}" == mri2mri ]]; then
   "$root/pipelines/mri2mri.sh" --preset demo "$out/mri2mri"
   echo "demo: prone->supine MRI-to-MRI experiment on two phantom volunteers: $out/mri2mri/summary.md"
