@@ -26,6 +26,12 @@
 #             [--every K] [--samples K] [--max-attempts N] [--accept-unmet] [--work DIR]
 #             [--attribute KEY=VALUE]... [--threads N]
 #             [--arap N] [--sigma-scale F] [--fixed-weight W] [--nicp-landmark-weight W] [--nicp-stiffness "A B ..."]
+#             [--max-edge MM] [--laplace-max-edge MM] [--face-points]
+#   --max-edge MM: refine the prone skin first (reg-remesh, longest-edge bisection; shape unchanged) so that
+#     no edge is longer than MM, for every later step (default 0: use the skin as given);
+#   --laplace-max-edge MM: the Laplacian step alone solves on such a refined copy (reg-laplace --max-edge);
+#   --face-points: the Laplacian constrains each fiducial inside its face (reg-laplace --face-points)
+#     instead of at its nearest vertex;
 #   --arap N: as-rigid-as-possible iterations of the Laplacian step (cap; default 30, stops earlier once an
 #     iteration moves the skin < 0.05 mm RMS; 0: linear Laplacian);
 #   --sigma-scale F: multiplies every attempt's LDDMM kernel widths (default 1: 30 + 15 mm first);
@@ -42,7 +48,7 @@ source "$(dirname "${BASH_SOURCE[0]}")/lib/common.bash" gt-dvf
 case_name="" prone_volume="" prone_skin="" supine="" lm_p="" lm_s="" output="" supine_mask="" fixed_surface=""
 grid=64 margin=10 tol_t=1.0 tol_n=2.0 sternal="sternoclavicular_left sternoclavicular_right lower_sternum"
 every=12 samples=4 max_attempts=4 accept_unmet=0 work="" threads=1 image_weight=1 sigma_scale=1
-nicp_landmark_weight=10 nicp_stiffness="" arap=30 fixed_weight=1
+nicp_landmark_weight=10 nicp_stiffness="" arap=30 fixed_weight=1 max_edge=0 laplace_max_edge=0 face_points=0
 attributes=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -68,6 +74,9 @@ while [[ $# -gt 0 ]]; do
     --nicp-stiffness) nicp_stiffness="$2"; shift 2 ;;
     --arap) arap="$2"; shift 2 ;;
     --fixed-weight) fixed_weight="$2"; shift 2 ;;
+    --max-edge) max_edge="$2"; shift 2 ;;
+    --laplace-max-edge) laplace_max_edge="$2"; shift 2 ;;
+    --face-points) face_points=1; shift ;;
     --max-attempts) max_attempts="$2"; shift 2 ;;
     --accept-unmet) accept_unmet=1; shift ;;
     --work) work="$2"; shift 2 ;;
@@ -138,7 +147,14 @@ if [[ -n "$supine_mask" ]]; then
   supine_mask_args=(--source-mask mask_p.nii.gz --target-mask mask_s.nii.gz --image-weight "$image_weight")
 fi
 
-# 3. Fiducials along the breast axes, prone and (aligned) supine.
+# 3. Fiducials along the breast axes, prone and (aligned) supine. The prone skin is refined first
+#    (long sliver faces on steep walls would put fiducials far from every vertex and leave the
+#    Laplacian/ARAP discretisation coarse where the breast swings); the refined skin is the
+#    surface of steps 3-5.
+if awk -v e="$max_edge" 'BEGIN { exit !(e > 0) }'; then
+  T reg-remesh "${Q[@]}" "$prone_skin" --max-edge "$max_edge" -o prone_skin_fine.ply --report remesh.json
+  prone_skin="$work/prone_skin_fine.ply"
+fi
 "$PY" "$here/dvf_tools.py" pick "$lm_p" fid_in_p.csv nipple base_medial base_lateral base_cranial base_caudal
 "$PY" "$here/dvf_tools.py" pick lm_s_aligned.csv fid_in_s.csv nipple base_medial base_lateral base_cranial base_caudal
 T reg-fiducials "${Q[@]}" "$prone_skin" --landmarks fid_in_p.csv --samples "$samples" -o fid_p.csv
@@ -148,9 +164,12 @@ T reg-fiducials "${Q[@]}" supine_aligned.ply --landmarks fid_in_s.csv --samples 
 #      Laplacian result, whose control vertices already sit on the supine fiducials: they are
 #      pinned there (source = target = fid_s; prone positions would snap to wrong vertices).
 T reg-laplace "${Q[@]}" "$prone_skin" --source-landmarks fid_p.csv --target-landmarks fid_s.csv --fixed-boundary --arap "$arap" --arap-tolerance 0.05 \
-  -o laplace.ply --report laplace.json
+  --max-edge "$laplace_max_edge" $([[ $face_points -eq 1 ]] && echo --face-points) \
+  --output-constrained pins.csv -o laplace.ply --report laplace.json
+# With --face-points a fiducial lies inside a face: NICP pins that face's vertices where the Laplacian put them.
+pins=fid_s.csv; [[ $face_points -eq 1 ]] && pins=pins.csv
 T reg-nicp "${Q[@]}" --source laplace.ply --target supine_aligned.ply -o nicp.ply --reference-surface "$prone_skin" \
-  --source-landmarks fid_s.csv --target-landmarks fid_s.csv --landmark-weight "$nicp_landmark_weight" ${nicp_stiffness:+--stiffness $nicp_stiffness} --output-source-points surf_p.csv \
+  --source-landmarks "$pins" --target-landmarks "$pins" --landmark-weight "$nicp_landmark_weight" ${nicp_stiffness:+--stiffness $nicp_stiffness} --output-source-points surf_p.csv \
   --output-target-points surf_s.csv --every "$every" --report nicp.json
 
 # 6. LDDMM landmarks: surface correspondences + nipple + tumour (+ fixed chest-wall points).

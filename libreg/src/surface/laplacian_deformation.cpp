@@ -12,17 +12,18 @@ namespace reg {
 
 LaplacianDeformation::LaplacianDeformation(const TriangleMesh& rest, std::vector<int> control, std::vector<int> fixed,
                                            LaplacianParams params, std::vector<int> soft,
-                                           std::vector<double> soft_weights)
+                                           std::vector<double> soft_weights, std::vector<FacePointConstraint> face_points)
     : rest_(rest),
       control_(std::move(control)),
       fixed_(std::move(fixed)),
       soft_(std::move(soft)),
       soft_weights_(std::move(soft_weights)),
+      face_points_(std::move(face_points)),
       params_(params) {
   Timer timer;
   validate_mesh(rest_, "Laplacian deformation surface");
   const int n = static_cast<int>(rest_.vertices.size());
-  std::vector<int> role(static_cast<std::size_t>(n), 0);   // 0 free, 1 control, 2 fixed, 3 soft
+  std::vector<int> role(static_cast<std::size_t>(n), 0);   // 0 free, 1 control, 2 fixed, 3 soft, 4 free on a face point
   auto mark = [&](const std::vector<int>& ids, int r, const char* what) {
     for (int v : ids) {
       require(v >= 0 && v < n, std::string("Laplacian deformation: ") + what + " vertex " + std::to_string(v) +
@@ -37,6 +38,22 @@ LaplacianDeformation::LaplacianDeformation(const TriangleMesh& rest, std::vector
   mark(soft_, 3, "soft");
   require(soft_weights_.size() == soft_.size(), "Laplacian deformation: one weight per soft constraint");
   for (double w : soft_weights_) require(std::isfinite(w) && w > 0, "Laplacian deformation: soft weights must be > 0");
+  const long nfaces = static_cast<long>(rest_.faces.size());
+  for (std::size_t p = 0; p < face_points_.size(); ++p) {
+    const FacePointConstraint& c = face_points_[p];
+    const std::string which = "Laplacian deformation: face point " + std::to_string(p) + ": ";
+    require(c.face >= 0 && c.face < nfaces, which + "face " + std::to_string(c.face) + " out of range (mesh has " +
+                                                std::to_string(nfaces) + " faces)");
+    require(c.barycentric.allFinite() && c.barycentric.minCoeff() >= -1e-6 && std::abs(c.barycentric.sum() - 1) <= 1e-6,
+            which + "barycentric coordinates (" + std::to_string(c.barycentric[0]) + ", " + std::to_string(c.barycentric[1]) +
+                ", " + std::to_string(c.barycentric[2]) + ") are not a point of face " + std::to_string(c.face) +
+                " (each >= 0, sum 1)");
+    require(std::isfinite(c.weight) && c.weight > 0, which + "weight must be > 0");
+    for (int k = 0; k < 3; ++k) {
+      const int v = rest_.faces[static_cast<std::size_t>(c.face)][k];
+      if (role[static_cast<std::size_t>(v)] == 0) role[static_cast<std::size_t>(v)] = 4;   // free, but anchored
+    }
+  }
 
   L_ = cotangent_laplacian(rest_, params_.uniform_weights, params_.cotangent, &stats_);
   Eigen::MatrixXd V(n, 3);
@@ -58,7 +75,7 @@ LaplacianDeformation::LaplacianDeformation(const TriangleMesh& rest, std::vector
   position_.assign(static_cast<std::size_t>(n), -1);
   std::vector<int> hard_pos(static_cast<std::size_t>(n), -1);
   for (int i = 0; i < n; ++i)
-    if (role[static_cast<std::size_t>(i)] == 0 || role[static_cast<std::size_t>(i)] == 3) {
+    if (role[static_cast<std::size_t>(i)] == 0 || role[static_cast<std::size_t>(i)] == 3 || role[static_cast<std::size_t>(i)] == 4) {
       position_[static_cast<std::size_t>(i)] = static_cast<int>(free_.size());
       free_.push_back(i);
     }
@@ -77,6 +94,21 @@ LaplacianDeformation::LaplacianDeformation(const TriangleMesh& rest, std::vector
     const int r = position_[static_cast<std::size_t>(soft_[s])];
     tff.emplace_back(r, r, soft_weights_[s]);
   }
+  // Face points: λ b_k b_l between the face's vertices; couplings to hard vertices go into
+  // Lfh_ (the right-hand side takes −Lfh_ U).
+  for (const FacePointConstraint& c : face_points_) {
+    const Eigen::Vector3i& t = rest_.faces[static_cast<std::size_t>(c.face)];
+    for (int k = 0; k < 3; ++k) {
+      const int r = position_[static_cast<std::size_t>(t[k])];
+      if (r < 0) continue;
+      for (int l = 0; l < 3; ++l) {
+        const double w = c.weight * c.barycentric[k] * c.barycentric[l];
+        const int cf = position_[static_cast<std::size_t>(t[l])];
+        if (cf >= 0) tff.emplace_back(r, cf, w);
+        else tfh.emplace_back(r, hard_pos[static_cast<std::size_t>(t[l])], w);
+      }
+    }
+  }
   const long nf = static_cast<long>(free_.size()), nh = static_cast<long>(hard_.size());
   Lff_.resize(nf, nf);
   Lff_.setFromTriplets(tff.begin(), tff.end());
@@ -89,13 +121,22 @@ LaplacianDeformation::LaplacianDeformation(const TriangleMesh& rest, std::vector
 
 LaplacianResult LaplacianDeformation::deform(const std::vector<Eigen::Vector3d>& control_targets,
                                              const std::vector<Eigen::Vector3d>& fixed_targets,
-                                             const std::vector<Eigen::Vector3d>& soft_targets) const {
+                                             const std::vector<Eigen::Vector3d>& soft_targets,
+                                             const std::vector<Eigen::Vector3d>& face_targets) const {
   Timer timer;
   require(control_targets.size() == control_.size(), "Laplacian deformation: " + std::to_string(control_targets.size()) +
                                                          " targets for " + std::to_string(control_.size()) + " control vertices");
   require(fixed_targets.empty() || fixed_targets.size() == fixed_.size(),
           "Laplacian deformation: one fixed target per fixed vertex (or none)");
   require(soft_targets.size() == soft_.size(), "Laplacian deformation: one soft target per soft vertex");
+  require(face_targets.size() == face_points_.size(), "Laplacian deformation: " + std::to_string(face_targets.size()) +
+                                                          " targets for " + std::to_string(face_points_.size()) + " face points");
+  auto face_point = [&](const TriangleMesh& m, const FacePointConstraint& c) {
+    const Eigen::Vector3i& t = m.faces[static_cast<std::size_t>(c.face)];
+    Eigen::Vector3d p = Eigen::Vector3d::Zero();
+    for (int k = 0; k < 3; ++k) p += c.barycentric[k] * m.vertices[static_cast<std::size_t>(t[k])];
+    return p;
+  };
   const long nh = static_cast<long>(hard_.size()), nf = static_cast<long>(free_.size());
   Eigen::MatrixXd U(nh, 3);
   std::vector<Eigen::Vector3d> from, to;
@@ -116,6 +157,11 @@ LaplacianResult LaplacianDeformation::deform(const std::vector<Eigen::Vector3d>&
     from.push_back(rest_.vertices[static_cast<std::size_t>(soft_[s])]);
     to.push_back(soft_targets[s]);
   }
+  for (std::size_t p = 0; p < face_points_.size(); ++p) {
+    require(face_targets[p].allFinite(), "Laplacian deformation: non-finite face-point target");
+    from.push_back(face_point(rest_, face_points_[p]));
+    to.push_back(face_targets[p]);
+  }
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
   if (params_.rotation == LaplacianRotation::Global && from.size() >= 3) {
     const auto al = surface_landmark_alignment(from, to, false);
@@ -124,6 +170,14 @@ LaplacianResult LaplacianDeformation::deform(const std::vector<Eigen::Vector3d>&
   Eigen::MatrixXd rhs_base = -(Lfh_ * U);
   for (std::size_t s = 0; s < soft_.size(); ++s)
     rhs_base.row(position_[static_cast<std::size_t>(soft_[s])]) += soft_weights_[s] * soft_targets[s].transpose();
+  for (std::size_t p = 0; p < face_points_.size(); ++p) {
+    const FacePointConstraint& c = face_points_[p];
+    const Eigen::Vector3i& t = rest_.faces[static_cast<std::size_t>(c.face)];
+    for (int k = 0; k < 3; ++k) {
+      const int r = position_[static_cast<std::size_t>(t[k])];
+      if (r >= 0) rhs_base.row(r) += c.weight * c.barycentric[k] * face_targets[p].transpose();
+    }
+  }
   Eigen::MatrixXd Rdelta_f(nf, 3);
   for (long r = 0; r < nf; ++r) Rdelta_f.row(r) = (R * delta_.row(free_[static_cast<std::size_t>(r)]).transpose()).transpose();
   Eigen::MatrixXd Vf = solver_.solve(Rdelta_f + rhs_base);
@@ -186,6 +240,8 @@ LaplacianResult LaplacianDeformation::deform(const std::vector<Eigen::Vector3d>&
   for (long h = 0; h < nh; ++h)
     out.constraint_error_mm = std::max(out.constraint_error_mm,
                                        (out.mesh.vertices[static_cast<std::size_t>(hard_[static_cast<std::size_t>(h)])] - U.row(h).transpose()).norm());
+  for (std::size_t p = 0; p < face_points_.size(); ++p)
+    out.face_point_error_mm = std::max(out.face_point_error_mm, (face_point(out.mesh, face_points_[p]) - face_targets[p]).norm());
   bool finite = true;
   for (const auto& v : out.mesh.vertices) finite = finite && v.allFinite();
   require(finite, "Laplacian deformation: the solve produced non-finite positions");
@@ -199,6 +255,8 @@ LaplacianResult LaplacianDeformation::deform(const std::vector<Eigen::Vector3d>&
                         {"control_vertices", control_.size()},
                         {"fixed_vertices", fixed_.size()},
                         {"soft_vertices", soft_.size()},
+                        {"face_points", face_points_.size()},
+                        {"face_point_error_mm", out.face_point_error_mm},
                         {"arap_iterations", arap_done},
                         {"arap_last_motion_mm", arap_motion},
                         {"weights", params_.uniform_weights ? "uniform" : "cotangent"},
