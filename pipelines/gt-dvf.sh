@@ -6,9 +6,10 @@
 #   1. rigid alignment on the sternal landmarks (reg-affine, Umeyama): supine → prone frame
 #   2. learning grid N³ over the prone volume and the aligned supine surface: SDF_P (reg-sdf),
 #      mask_p (reg-voxelize), DF_I (reg-sdf --unsigned); the tumour must lie inside the volume
-#   3. breast-axis fiducials in both positions (reg-fiducials)
-#   4. Laplacian surface deformation of the prone skin onto the fiducials (reg-laplace)
-#   5. non-rigid ICP onto the supine surface → dense correspondences (reg-nicp)
+#   3. breast-axis fiducials in both positions (reg-fiducials; supine cranial/caudal axes along the geodesic)
+#   4. Laplacian surface deformation of the prone skin onto the fiducials (reg-laplace), each fiducial
+#      constrained where it lies inside its face (barycentric)
+#   5. non-rigid ICP onto the supine surface → dense correspondences (reg-nicp), the fiducials' faces pinned
 #   6. landmark LDDMM (reg-lddmm): surface correspondences + nipple + tumour with heavier
 #      weights (+ optional fixed chest-wall points, + optional mask term) → U_GT on the grid,
 #      zero outside the prone volume. Tolerance loop (seed Fig. 7.6): the LDDMM settings are
@@ -26,12 +27,15 @@
 #             [--every K] [--samples K] [--max-attempts N] [--accept-unmet] [--work DIR]
 #             [--attribute KEY=VALUE]... [--threads N]
 #             [--arap N] [--sigma-scale F] [--fixed-weight W] [--nicp-landmark-weight W] [--nicp-stiffness "A B ..."]
-#             [--max-edge MM] [--laplace-max-edge MM] [--face-points]
+#             [--max-edge MM] [--laplace-max-edge MM] [--face-points|--vertex-points] [--supine-geodesic-axes "AXIS ..."]
 #   --max-edge MM: refine the prone skin first (reg-remesh, longest-edge bisection; shape unchanged) so that
 #     no edge is longer than MM, for every later step (default 0: use the skin as given);
 #   --laplace-max-edge MM: the Laplacian step alone solves on such a refined copy (reg-laplace --max-edge);
-#   --face-points: the Laplacian constrains each fiducial inside its face (reg-laplace --face-points)
-#     instead of at its nearest vertex;
+#   --face-points (default): the Laplacian constrains each fiducial inside its face (reg-laplace --face-points);
+#     --vertex-points: at its nearest vertex (session 3; refuses fiducials far from every vertex);
+#   --supine-geodesic-axes "AXIS ...": the supine fiducials of these axes follow the geodesic
+#     (reg-fiducials --curve geodesic) instead of the plane section (default "cranial caudal"; "" for none);
+#   --samples K: fiducials per axis (default 6).
 #   --arap N: as-rigid-as-possible iterations of the Laplacian step (cap; default 30, stops earlier once an
 #     iteration moves the skin < 0.05 mm RMS; 0: linear Laplacian);
 #   --sigma-scale F: multiplies every attempt's LDDMM kernel widths (default 1: 30 + 15 mm first);
@@ -47,8 +51,8 @@ source "$(dirname "${BASH_SOURCE[0]}")/lib/common.bash" gt-dvf
 
 case_name="" prone_volume="" prone_skin="" supine="" lm_p="" lm_s="" output="" supine_mask="" fixed_surface=""
 grid=64 margin=10 tol_t=1.0 tol_n=2.0 sternal="sternoclavicular_left sternoclavicular_right lower_sternum"
-every=12 samples=4 max_attempts=4 accept_unmet=0 work="" threads=1 image_weight=1 sigma_scale=1
-nicp_landmark_weight=10 nicp_stiffness="" arap=30 fixed_weight=1 max_edge=0 laplace_max_edge=0 face_points=0
+every=12 samples=6 max_attempts=4 accept_unmet=0 work="" threads=1 image_weight=1 sigma_scale=1
+nicp_landmark_weight=10 nicp_stiffness="" arap=30 fixed_weight=1 max_edge=0 laplace_max_edge=0 face_points=1 supine_geodesic_axes="cranial caudal"
 attributes=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -77,6 +81,8 @@ while [[ $# -gt 0 ]]; do
     --max-edge) max_edge="$2"; shift 2 ;;
     --laplace-max-edge) laplace_max_edge="$2"; shift 2 ;;
     --face-points) face_points=1; shift ;;
+    --vertex-points) face_points=0; shift ;;
+    --supine-geodesic-axes) supine_geodesic_axes="$2"; shift 2 ;;
     --max-attempts) max_attempts="$2"; shift 2 ;;
     --accept-unmet) accept_unmet=1; shift ;;
     --work) work="$2"; shift 2 ;;
@@ -159,6 +165,20 @@ fi
 "$PY" "$here/dvf_tools.py" pick lm_s_aligned.csv fid_in_s.csv nipple base_medial base_lateral base_cranial base_caudal
 T reg-fiducials "${Q[@]}" "$prone_skin" --landmarks fid_in_p.csv --samples "$samples" -o fid_p.csv
 T reg-fiducials "${Q[@]}" supine_aligned.ply --landmarks fid_in_s.csv --samples "$samples" -o fid_s.csv
+# The breast falls laterally when supine: on the axes across the fall (cranial, caudal) the plane
+# through the moved nipple cuts the skin off the material line, and the geodesic stays closer to it
+# (measured against the FE truth on ten cases, docs/fiducials.md); on medial/lateral the plane is better.
+if [[ -n "$supine_geodesic_axes" ]]; then
+  T reg-fiducials "${Q[@]}" supine_aligned.ply --landmarks fid_in_s.csv --samples "$samples" --curve geodesic -o fid_s_geodesic.csv
+  # shellcheck disable=SC2086
+  "$PY" - fid_s.csv fid_s_geodesic.csv $supine_geodesic_axes <<'PY'
+import sys
+plane, geo, axes = sys.argv[1], sys.argv[2], set(sys.argv[3:])
+g = {l.split(",")[0]: l for l in open(geo)}
+rows = [g[l.split(",")[0]] if l.split(",")[0].rsplit("_", 1)[0] in axes else l for l in open(plane)]
+open(plane, "w").writelines(rows)
+PY
+fi
 
 # 4-5. Laplacian deformation (boundary loops fixed) and non-rigid ICP. NICP's source is the
 #      Laplacian result, whose control vertices already sit on the supine fiducials: they are
