@@ -35,7 +35,9 @@
 #     --vertex-points: at its nearest vertex (session 3; refuses fiducials far from every vertex);
 #   --supine-geodesic-axes "AXIS ...": the supine fiducials of these axes follow the geodesic
 #     (reg-fiducials --curve geodesic) instead of the plane section (default "cranial caudal"; "" for none);
-#   --samples K: fiducials per axis (default 6).
+#   --samples K: fiducials per axis (default 6);
+#   --every K: every K-th skin vertex's NICP correspondence is an LDDMM landmark, and every 3K-th
+#     chest-wall vertex a fixed point (default 8; 12 until session 3).
 #   --arap N: as-rigid-as-possible iterations of the Laplacian step (cap; default 30, stops earlier once an
 #     iteration moves the skin < 0.05 mm RMS; 0: linear Laplacian);
 #   --sigma-scale F: multiplies every attempt's LDDMM kernel widths (default 1: 30 + 15 mm first);
@@ -51,7 +53,7 @@ source "$(dirname "${BASH_SOURCE[0]}")/lib/common.bash" gt-dvf
 
 case_name="" prone_volume="" prone_skin="" supine="" lm_p="" lm_s="" output="" supine_mask="" fixed_surface=""
 grid=64 margin=10 tol_t=1.0 tol_n=2.0 sternal="sternoclavicular_left sternoclavicular_right lower_sternum"
-every=12 samples=6 max_attempts=4 accept_unmet=0 work="" threads=1 image_weight=1 sigma_scale=1
+every=8 samples=6 max_attempts=4 accept_unmet=0 work="" threads=1 image_weight=1 sigma_scale=1
 nicp_landmark_weight=10 nicp_stiffness="" arap=30 fixed_weight=1 max_edge=0 laplace_max_edge=0 face_points=1 supine_geodesic_axes="cranial caudal"
 attributes=()
 while [[ $# -gt 0 ]]; do
