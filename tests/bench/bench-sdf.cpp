@@ -1,5 +1,6 @@
 // Benchmark of the distance-field filters (reg/sdf): dense mesh SDF, mask SDF, scaling.
-//   bench-sdf [--runs N] [--out DIR] [--quick] [--no-scaling]
+//   bench-sdf [--runs N] [--out DIR] [--quick] [--no-scaling] [--mesh-only]
+// --mesh-only: only the dense 128³ mesh SDF with the default (winding) sign (profiling).
 // Prints medians of N runs (default 3) of wall-clock AND process CPU time (getrusage, all
 // threads), the load average, and accuracy against brute force on a random sample of voxels.
 // With --out DIR it writes the inputs and our fields as raw little-endian arrays (+ JSON) for
@@ -83,15 +84,19 @@ void write_raw(const std::string& path, const T* data, std::size_t n) {
 
 int main(int argc, char** argv) {
   int runs = 3;
-  bool quick = false, scaling = true;
+  bool quick = false, scaling = true, mesh_only = false;
   std::string out;
   for (int a = 1; a < argc; ++a) {
     if (!std::strcmp(argv[a], "--runs") && a + 1 < argc) runs = std::atoi(argv[++a]);
     else if (!std::strcmp(argv[a], "--out") && a + 1 < argc) out = argv[++a];
     else if (!std::strcmp(argv[a], "--quick")) quick = true;
     else if (!std::strcmp(argv[a], "--no-scaling")) scaling = false;
+    else if (!std::strcmp(argv[a], "--mesh-only")) {
+      mesh_only = true;
+      scaling = false;
+    }
     else {
-      std::fprintf(stderr, "usage: bench-sdf [--runs N] [--out DIR] [--quick] [--no-scaling]\n");
+      std::fprintf(stderr, "usage: bench-sdf [--runs N] [--out DIR] [--quick] [--no-scaling] [--mesh-only]\n");
       return 2;
     }
   }
@@ -141,6 +146,10 @@ int main(int argc, char** argv) {
                                    {"max_error_mm", err}, {"sign_errors_of_400", sign_wrong},
                                    {"winding_evaluations", r.report.details["winding_evaluations"]}};
     if (s == SignMethod::Winding) res = r;
+    if (mesh_only) {
+      std::printf("  (details: %s)\n", r.report.details.dump().c_str());
+      return 0;
+    }
   }
 
   // 2. Mask → SDF on 256³ (a torus mask, 0.5 mm voxels).

@@ -2,6 +2,8 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <bit>
+#include <cstdint>
 #include <cmath>
 #include <numeric>
 
@@ -45,6 +47,11 @@ constexpr double kPi = 3.14159265358979323846;
 }  // namespace
 
 namespace {
+// m ? a : b as a bit select (no branch; vectorises; exact).
+__attribute__((always_inline)) inline double sel(bool m, double a, double b) {
+  const std::uint64_t k = -static_cast<std::uint64_t>(m);
+  return std::bit_cast<double>((std::bit_cast<std::uint64_t>(a) & k) | (std::bit_cast<std::uint64_t>(b) & ~k));
+}
 inline bool is_degenerate(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
   const Eigen::Vector3d ab = b - a, ac = c - a;
   const double cross2 = ab.cross(ac).squaredNorm();
@@ -69,25 +76,27 @@ __attribute__((always_inline)) inline double ericson_sq(double px, double py, do
   const double vc = d1 * d4 - d3 * d2, vb = d5 * d2 - d1 * d6, va = d3 * d6 - d5 * d4;
   const double e43 = d4 - d3, e56 = d5 - d6;
   // Regions in Ericson's order: vertex a, vertex b, edge ab, vertex c, edge ac, edge bc, face.
-  const bool in_a = d1 <= 0 && d2 <= 0;
-  const bool in_b = !in_a && d3 >= 0 && d4 <= d3;
-  const bool in_ab = !in_a && !in_b && vc <= 0 && d1 >= 0 && d3 <= 0;
-  const bool rest = !in_a && !in_b && !in_ab;
-  const bool in_c = rest && d6 >= 0 && d5 <= d6;
-  const bool in_ac = rest && !in_c && vb <= 0 && d2 >= 0 && d6 <= 0;
-  const bool in_bc = rest && !in_c && !in_ac && va <= 0 && e43 >= 0 && e56 >= 0;
-  const bool in_face = rest && !in_c && !in_ac && !in_bc;
-  const double num = in_ab ? d1 : in_ac ? d2 : e43;
-  const double den = in_ab ? d1 - d3 : in_ac ? d2 - d6 : e43 + e56;
+  // Non-short-circuit & and bit selects (sel): no control flow, so the loops vectorise.
+  const bool in_a = (d1 <= 0) & (d2 <= 0);
+  const bool in_b = !in_a & (d3 >= 0) & (d4 <= d3);
+  const bool in_ab = !in_a & !in_b & (vc <= 0) & (d1 >= 0) & (d3 <= 0);
+  const bool rest = !in_a & !in_b & !in_ab;
+  const bool in_c = rest & (d6 >= 0) & (d5 <= d6);
+  const bool in_ac = rest & !in_c & (vb <= 0) & (d2 >= 0) & (d6 <= 0);
+  const bool in_bc = rest & !in_c & !in_ac & (va <= 0) & (e43 >= 0) & (e56 >= 0);
+  const bool in_face = rest & !in_c & !in_ac & !in_bc;
+  const double num = sel(in_ab, d1, sel(in_ac, d2, e43));
+  const double den = sel(in_ab, d1 - d3, sel(in_ac, d2 - d6, e43 + e56));
   const double t = num / den;
   const double inv = 1.0 / (va + vb + vc);
-  const double s = (in_ab || in_ac || in_bc) ? t : in_face ? vb * inv : 0.0;
-  const double w = in_face ? vc * inv : 0.0;
-  const bool at_b = in_b || in_bc;
-  const double Px = at_b ? bx : in_c ? cx : ax, Py = at_b ? by : in_c ? cy : ay, Pz = at_b ? bz : in_c ? cz : az;
-  const double Ex = in_ac ? acx : in_bc ? cx - bx : abx;
-  const double Ey = in_ac ? acy : in_bc ? cy - by : aby;
-  const double Ez = in_ac ? acz : in_bc ? cz - bz : abz;
+  const double s = sel(in_ab | in_ac | in_bc, t, sel(in_face, vb * inv, 0.0));
+  const double w = sel(in_face, vc * inv, 0.0);
+  const bool at_b = in_b | in_bc;
+  const double Px = sel(at_b, bx, sel(in_c, cx, ax)), Py = sel(at_b, by, sel(in_c, cy, ay)),
+               Pz = sel(at_b, bz, sel(in_c, cz, az));
+  const double Ex = sel(in_ac, acx, sel(in_bc, cx - bx, abx));
+  const double Ey = sel(in_ac, acy, sel(in_bc, cy - by, aby));
+  const double Ez = sel(in_ac, acz, sel(in_bc, cz - bz, abz));
   qx = (Px + s * Ex) + w * acx;
   qy = (Py + s * Ey) + w * acy;
   qz = (Pz + s * Ez) + w * acz;
@@ -388,12 +397,13 @@ REG_SIMD_CLONES void measured_test(const BallTest& b, const Eigen::Vector3d& c, 
                                    const double* QX, const double* QY, const double* QZ, double* UX, double* UY,
                                    double* UZ, double* A, unsigned char* P) {
   const double cx = c.x(), cy = c.y(), cz = c.z();
+  // std::sqrt may set errno (control flow): a loop of its own, the rest vectorises.
+  for (std::size_t t = 0; t < K; ++t) D[t] = std::sqrt(D[t]);
 #pragma omp simd
   for (std::size_t t = 0; t < K; ++t) {
-    const double d = std::sqrt(D[t]);
-    const double inv = d > 0 ? 1.0 / d : 0.0;
+    const double d = D[t];
+    const double inv = sel(d > 0, 1.0 / d, 0.0);
     const double ux = (cx - QX[t]) * inv, uy = (cy - QY[t]) * inv, uz = (cz - QZ[t]) * inv;
-    D[t] = d;
     UX[t] = ux;
     UY[t] = uy;
     UZ[t] = uz;
