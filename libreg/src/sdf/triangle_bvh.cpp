@@ -1,3 +1,6 @@
+// No floating-point contraction in this file: the vectorised distance loops must give the scalar
+// results bit for bit, and the AVX-512 clones below would otherwise fuse multiply-adds.
+#pragma GCC optimize("fp-contract=off")
 #include "reg/sdf/triangle_bvh.hpp"
 
 #include <Eigen/Geometry>
@@ -36,10 +39,10 @@ inline double box_distance_sq(const Eigen::Vector3d& p, const Eigen::Vector3d& l
 
 constexpr double kPi = 3.14159265358979323846;
 
-// The vectorised loops are also compiled for AVX2 and picked at run time (x86-64). No FMA: the
-// results are the same IEEE operations as the default build, bit for bit.
+// The vectorised loops are also compiled for AVX-512F and AVX2 and picked at run time (x86-64).
+// No FMA (fp-contract=off above): the same IEEE operations as the default build, bit for bit.
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-#define REG_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
+#define REG_SIMD_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
 #else
 #define REG_SIMD_CLONES
 #endif
