@@ -154,7 +154,6 @@ struct BlockSweep {
   ScratchVector<double>& dist;
   std::size_t max_candidates;   // of a 2³ list
   TriangleBvh::CandidateList lists[4];
-  TriangleBvh::FaceSoA faces;
   long list_voxels = 0;
   long exact_evaluations = 0;
 
@@ -197,15 +196,26 @@ struct BlockSweep {
   }
 
   void evaluate(int i0, int i1, int j0, int j1, int k0, int k1, const TriangleBvh::CandidateList& list) {
-    bvh.gather(list, faces);
     const Eigen::Vector3d far = grid.voxel_world(i1 - 1, j1 - 1, k1 - 1).cwiseAbs().cwiseMax(grid.voxel_world(i0, j0, k0).cwiseAbs());
     // Rounding in the bounds is far below this margin (mm); it only costs evaluations.
     const double tol = 1e-9 * (bvh.coordinate_scale() + far.maxCoeff() + list.max_d) + 1e-12;
-    for (int k = k0; k < k1; ++k)
-      for (int j = j0; j < j1; ++j)
-        for (int i = i0; i < i1; ++i) {
-          dist[grid.linear_index(i, j, k)] = std::sqrt(bvh.nearest_in_list(grid.voxel_world(i, j, k), list, faces, tol, &exact_evaluations));
-          ++list_voxels;
+    // 2³ groups of voxels, 8 points measured at once.
+    Eigen::Vector3d pts[8];
+    std::size_t idx[8];
+    double d2[8];
+    for (int k = k0; k < k1; k += 2)
+      for (int j = j0; j < j1; j += 2)
+        for (int i = i0; i < i1; i += 2) {
+          int n = 0;
+          for (int kk = k; kk < std::min(k + 2, k1); ++kk)
+            for (int jj = j; jj < std::min(j + 2, j1); ++jj)
+              for (int ii = i; ii < std::min(i + 2, i1); ++ii) {
+                pts[n] = grid.voxel_world(ii, jj, kk);
+                idx[n++] = grid.linear_index(ii, jj, kk);
+              }
+          bvh.nearest_in_list8(pts, n, list, tol, d2, &exact_evaluations);
+          for (int v = 0; v < n; ++v) dist[idx[v]] = std::sqrt(d2[v]);
+          list_voxels += n;
         }
   }
 
@@ -259,7 +269,7 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
     const long b1 = std::min(blocks, b0 + bchunk);
 #pragma omp parallel if (par) reduction(+ : list_voxels, exact_evaluations)
     {
-      BlockSweep sweep{bvh, grid, dist, static_cast<std::size_t>(params_.max_block_candidates), {}, {}, 0, 0};
+      BlockSweep sweep{bvh, grid, dist, static_cast<std::size_t>(params_.max_block_candidates), {}, 0, 0};
 #pragma omp for schedule(dynamic, 1)
       for (long b = b0; b < b1; ++b)
         sweep.process(static_cast<int>(b % bx) * B, static_cast<int>((b / bx) % by) * B,

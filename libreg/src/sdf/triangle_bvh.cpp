@@ -416,6 +416,88 @@ REG_SIMD_CLONES void measured_test(const BallTest& b, const Eigen::Vector3d& c, 
 }
 }  // namespace
 
+namespace {
+// Squared distances from 8 points (X, Y, Z) to the non-degenerate faces rows[0..n) (9 doubles
+// each), minimum into B: the loop over the points vectorises (one face in all lanes).
+REG_SIMD_CLONES void min_distances8(const double* X, const double* Y, const double* Z, const double* const* rows,
+                                    std::size_t n, double* B) {
+  double b[8];
+  for (int v = 0; v < 8; ++v) b[v] = B[v];
+  for (std::size_t e = 0; e < n; ++e) {
+    const double* f = rows[e];
+    const double ax = f[0], ay = f[1], az = f[2], bx = f[3], by = f[4], bz = f[5], cx = f[6], cy = f[7], cz = f[8];
+#pragma omp simd
+    for (int v = 0; v < 8; ++v) {
+      double qx, qy, qz;
+      const double d = ericson_sq(X[v], Y[v], Z[v], ax, ay, az, bx, by, bz, cx, cy, cz, qx, qy, qz);
+      b[v] = sel(d < b[v], d, b[v]);
+    }
+  }
+  for (int v = 0; v < 8; ++v) B[v] = b[v];
+}
+// P[t] = some point v has ℓ_t(p_v) = A[t] + (X, Y, Z)[t]·p_v below cut[v].
+REG_SIMD_CLONES void needed8(const double* X, const double* Y, const double* Z, const double* cut, const double* A,
+                             const double* UX, const double* UY, const double* UZ, std::size_t K, unsigned char* P) {
+#pragma omp simd
+  for (std::size_t t = 0; t < K; ++t) {
+    bool need = false;
+    for (int v = 0; v < 8; ++v) need |= A[t] + UX[t] * X[v] + UY[t] * Y[v] + UZ[t] * Z[v] < cut[v];
+    P[t] = static_cast<unsigned char>(need);
+  }
+}
+}  // namespace
+
+void TriangleBvh::nearest_in_list8(const Eigen::Vector3d* points, int n, const CandidateList& list, double tol,
+                                   double* out, long* evaluations) const {
+  if (n <= 0) return;
+  const std::size_t K = list.size();
+  if (K == 0) {
+    for (int v = 0; v < n; ++v) out[v] = std::numeric_limits<double>::infinity();
+    return;
+  }
+  alignas(64) double X[8], Y[8], Z[8], B[8], cut[8];
+  for (int v = 0; v < 8; ++v) {
+    const Eigen::Vector3d& p = points[std::min(v, n - 1)];   // unused lanes repeat the last point
+    X[v] = p.x();
+    Y[v] = p.y();
+    Z[v] = p.z();
+    B[v] = std::numeric_limits<double>::infinity();
+  }
+  const bool own_rows = list.v9.size() == 9 * K;
+  auto row_of = [&](std::size_t t) {
+    return own_rows ? &list.v9[9 * t] : &vert9_[9 * static_cast<std::size_t>(list.slot[t])];
+  };
+  thread_local ScratchVector<const double*> rows;
+  thread_local ScratchVector<unsigned char> need;
+  // Upper bound: the list's first face (its reference, nearest to the block's centre).
+  const std::size_t first = 0;
+  if (degenerate_[list.slot[first]]) {
+    for (int v = 0; v < 8; ++v) B[v] = tri_distance_sq(Eigen::Vector3d(X[v], Y[v], Z[v]), list.slot[first]);
+  } else {
+    const double* r0 = row_of(first);
+    min_distances8(X, Y, Z, &r0, 1, B);
+  }
+  for (int v = 0; v < 8; ++v) cut[v] = std::sqrt(B[v]) + tol;
+  // Faces whose half-space bound is below the cut at some point; the others cannot be nearer.
+  need.resize(K);
+  needed8(X, Y, Z, cut, list.a.data(), list.ux.data(), list.uy.data(), list.uz.data(), K, need.data());
+  rows.resize(K);
+  std::size_t m = 0, measured = 1;
+  for (std::size_t t = 1; t < K; ++t) {
+    if (!need[t]) continue;
+    ++measured;
+    if (degenerate_[list.slot[t]]) {
+      for (int v = 0; v < 8; ++v)
+        B[v] = std::min(B[v], tri_distance_sq(Eigen::Vector3d(X[v], Y[v], Z[v]), list.slot[t]));
+      continue;
+    }
+    rows[m++] = row_of(t);
+  }
+  min_distances8(X, Y, Z, rows.data(), m, B);
+  for (int v = 0; v < n; ++v) out[v] = B[v];
+  if (evaluations) *evaluations += static_cast<long>(measured) * n;
+}
+
 double TriangleBvh::nearest_in_list(const Eigen::Vector3d& p, const CandidateList& list, const FaceSoA& faces,
                                     double tol, long* evaluations) const {
   const std::size_t K = list.size();

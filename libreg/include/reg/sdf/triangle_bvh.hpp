@@ -156,6 +156,13 @@ class TriangleBvh {
   // (if given) is increased by the number of exact distances computed.
   double nearest_in_list(const Eigen::Vector3d& p, const CandidateList& list, const FaceSoA& faces, double tol,
                          long* evaluations = nullptr) const;
+  // The same exact minimum for n ≤ 8 points at once (out[v] for points[v], mm²), bitwise the
+  // minimum of point_triangle_distance_sq over the list's faces for each point: the list's first
+  // face (its reference) gives each point an upper bound; every face whose half-space bound is
+  // below it (+ tol) at some point is measured at all points, vectorised over the points. The
+  // list must contain a nearest face of every point.
+  void nearest_in_list8(const Eigen::Vector3d* points, int n, const CandidateList& list, double tol, double* out,
+                        long* evaluations = nullptr) const;
   // Exact squared distance (mm²) from p to the face in tree slot `slot` (the same arithmetic
   // as point_triangle_distance_sq on the mesh's face slot_face(slot)).
   double slot_distance_sq(const Eigen::Vector3d& p, int slot) const;
