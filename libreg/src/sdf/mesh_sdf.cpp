@@ -247,6 +247,7 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
   MeshSdfResult result;
   result.report.filter = "mesh-distance-field";
   const TriangleBvh bvh(mesh, params_.leaf_size);
+  const double t_bvh = timer.seconds();
   const int nx = grid.size[0], ny = grid.size[1], nz = grid.size[2];
   const std::size_t nvox = grid.voxel_count();
   ScratchVector<double> dist(nvox);   // every voxel is written by the sweep
@@ -280,6 +281,7 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
     progress.update((1.0 - sign_share) * static_cast<double>(b1) / blocks, "distance");
   }
 
+  const double t_distance = timer.seconds();
   // 2. Sign.
   std::vector<unsigned char> inside;
   long winding_evaluations = 0, components = 0;
@@ -343,6 +345,7 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
     }
   }
 
+  const double t_sign = timer.seconds();
   result.distance = ImageF(grid);
   double dmin = 1e300, dmax = -1e300;
   long inside_count = 0;
@@ -378,6 +381,10 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
                  {"inside_voxels", inside_count},
                  {"min_mm", dmin},
                  {"max_mm", dmax},
+                 {"seconds_bvh", t_bvh},
+                 {"seconds_distance", t_distance - t_bvh},
+                 {"seconds_sign", t_sign - t_distance},
+                 {"seconds_output", rep.seconds - t_sign},
                  {"threads", omp_get_max_threads()}};
   return result;
 }
