@@ -151,7 +151,7 @@ void parity_inside(const TriangleMesh& mesh, const Geometry& g, std::vector<unsi
 struct BlockSweep {
   const TriangleBvh& bvh;
   const Geometry& grid;
-  ScratchVector<double>& dist;
+  float* dist;   // the output image's voxels (unsigned distances, mm)
   std::size_t max_candidates;   // of a 2³ list
   TriangleBvh::CandidateList lists[4];
   long list_voxels = 0;
@@ -184,7 +184,7 @@ struct BlockSweep {
           for (int i = i0; i < i1; ++i) {
             const TriangleBvh::Nearest n = bvh.nearest(grid.voxel_world(i, j, k), hint);
             hint = n.face;
-            dist[grid.linear_index(i, j, k)] = std::sqrt(n.distance_sq);
+            dist[grid.linear_index(i, j, k)] = static_cast<float>(std::sqrt(n.distance_sq));
           }
       return;
     }
@@ -214,7 +214,7 @@ struct BlockSweep {
                 idx[n++] = grid.linear_index(ii, jj, kk);
               }
           bvh.nearest_in_list8(pts, n, list, tol, d2, &exact_evaluations);
-          for (int v = 0; v < n; ++v) dist[idx[v]] = std::sqrt(d2[v]);
+          for (int v = 0; v < n; ++v) dist[idx[v]] = static_cast<float>(std::sqrt(d2[v]));
           list_voxels += n;
         }
   }
@@ -250,7 +250,10 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
   const double t_bvh = timer.seconds();
   const int nx = grid.size[0], ny = grid.size[1], nz = grid.size[2];
   const std::size_t nvox = grid.voxel_count();
-  ScratchVector<double> dist(nvox);   // every voxel is written by the sweep
+  // The unsigned distances go straight into the output (float, as stored); every voxel is
+  // written by the sweep and signed afterwards.
+  result.distance = ImageF(grid);
+  float* const dist = result.distance.voxels.data();
 
   // 1. Exact unsigned distance, in blocks of 8³ → 4³ → 2³ voxels (BlockSweep): every voxel takes
   //    the exact minimum over a list of faces proven to contain its nearest one. Blocks are
@@ -296,7 +299,8 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
       DisjointSets sets(nvox);
       const double len[3] = {grid.spacing[0], grid.spacing[1], grid.spacing[2]};
       auto joined = [&](std::size_t a, std::size_t b, double l) {
-        return dist[a] + dist[b] > l * (1 + 1e-9) + 1e-9;
+        // float storage rounds by at most 2^-24 relative: the margin keeps the test conservative
+        return static_cast<double>(dist[a]) + static_cast<double>(dist[b]) > l * (1 + 1e-6) + 1e-9;
       };
       for (int k = 0; k < nz; ++k)
         for (int j = 0; j < ny; ++j)
@@ -346,16 +350,17 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
   }
 
   const double t_sign = timer.seconds();
-  result.distance = ImageF(grid);
-  double dmin = 1e300, dmax = -1e300;
+  float dmin = std::numeric_limits<float>::infinity(), dmax = -dmin;
   long inside_count = 0;
-  for (std::size_t v = 0; v < nvox; ++v) {
-    double d = dist[v];
-    if (!inside.empty() && inside[v]) {
+  const bool sign = !inside.empty();
+#pragma omp parallel for schedule(static) if (par) reduction(min : dmin) reduction(max : dmax) reduction(+ : inside_count)
+  for (long v = 0; v < static_cast<long>(nvox); ++v) {
+    float d = dist[v];
+    if (sign && inside[v]) {
       d = -d;
+      dist[v] = d;
       ++inside_count;
     }
-    result.distance.voxels[v] = static_cast<float>(d);
     dmin = std::min(dmin, d);
     dmax = std::max(dmax, d);
   }

@@ -155,46 +155,68 @@ double triangle_solid_angle(const Eigen::Vector3d& p, const Eigen::Vector3d& A, 
   return 2.0 * std::atan2(num, den);
 }
 
+struct TriangleBvh::BuildData {
+  int leaf_size = 4;
+  std::vector<Eigen::Vector3d> vertices, centroids, area_normals;   // by mesh face (3 vertices each)
+  std::vector<double> areas;
+};
+
+int TriangleBvh::subtree_nodes(int count, int leaf_size, int depth) {
+  if (count <= leaf_size || depth > 60) return 1;
+  const int mid = count / 2;
+  return 1 + subtree_nodes(mid, leaf_size, depth + 1) + subtree_nodes(count - mid, leaf_size, depth + 1);
+}
+
 TriangleBvh::TriangleBvh(const TriangleMesh& mesh, int leaf_size) {
   validate_mesh(mesh, "mesh");
   const int n = static_cast<int>(mesh.faces.size());
   face_ids_.resize(n);
   std::iota(face_ids_.begin(), face_ids_.end(), 0);
-  std::vector<Eigen::Vector3d> centroids(n);
+  BuildData data;
+  data.leaf_size = std::max(1, leaf_size);
+  data.centroids.resize(n);
+  data.area_normals.resize(n);
+  data.areas.resize(n);
+  data.vertices.resize(3 * static_cast<std::size_t>(n));
+  // The build reads the vertices per mesh face; the triangles are copied into tree order after
+  // it has permuted face_ids_.
+  const bool par = n >= 20000;
+#pragma omp parallel for schedule(static) if (par)
   for (int f = 0; f < n; ++f) {
     const auto& t = mesh.faces[f];
-    centroids[f] = (mesh.vertices[t[0]] + mesh.vertices[t[1]] + mesh.vertices[t[2]]) / 3.0;
+    const Eigen::Vector3d &a = mesh.vertices[t[0]], &b = mesh.vertices[t[1]], &c = mesh.vertices[t[2]];
+    data.vertices[3 * static_cast<std::size_t>(f)] = a;
+    data.vertices[3 * static_cast<std::size_t>(f) + 1] = b;
+    data.vertices[3 * static_cast<std::size_t>(f) + 2] = c;
+    data.centroids[f] = (a + b + c) / 3.0;
+    data.area_normals[f] = 0.5 * (b - a).cross(c - a);
+    data.areas[f] = data.area_normals[f].norm();
   }
+  const std::size_t nodes = static_cast<std::size_t>(subtree_nodes(n, data.leaf_size, 0));
+  nodes_.resize(nodes);
+  poles_.resize(nodes);
+#pragma omp parallel if (par)
+#pragma omp single
+  build(0, 0, n, data, 0);
   tri_.resize(3 * static_cast<std::size_t>(n));
-  // Triangles are copied into tree order after the build has permuted face_ids_.
-  nodes_.reserve(2 * static_cast<std::size_t>(n / std::max(1, leaf_size) + 1));
-  poles_.reserve(nodes_.capacity());
-  // Temporarily store the mesh's vertices per face so build() can compute boxes.
-  for (int f = 0; f < n; ++f)
-    for (int e = 0; e < 3; ++e) tri_[3 * f + e] = mesh.vertices[mesh.faces[f][e]];
-  std::vector<Eigen::Vector3d> by_face = tri_;
-  build(0, n, std::max(1, leaf_size), centroids, 0);
   slot_of_face_.resize(n);
   degenerate_.resize(n);
+  double edge_sum = 0;
+#pragma omp parallel for schedule(static) if (par)
   for (int s = 0; s < n; ++s) {
     const int f = face_ids_[s];
     slot_of_face_[f] = s;
-    for (int e = 0; e < 3; ++e) tri_[3 * s + e] = by_face[3 * f + e];
+    for (int e = 0; e < 3; ++e) tri_[3 * s + e] = data.vertices[3 * static_cast<std::size_t>(f) + e];
     degenerate_[s] = is_degenerate(tri_[3 * s], tri_[3 * s + 1], tri_[3 * s + 2]);
   }
+  // The mean edge length in face order (a fixed summation order, whatever the threads).
+  for (int s = 0; s < n; ++s)
+    for (int e = 0; e < 3; ++e) edge_sum += (tri_[3 * s + (e + 1) % 3] - tri_[3 * s + e]).norm() / (3.0 * n);
+  mean_edge_ = edge_sum;
   for (const Eigen::Vector3d& v : mesh.vertices) coord_scale_ = std::max(coord_scale_, v.cwiseAbs().maxCoeff());
-  for (int s = 0; s < n; ++s)
-    for (int e = 0; e < 3; ++e) mean_edge_ += (tri_[3 * s + (e + 1) % 3] - tri_[3 * s + e]).norm() / (3.0 * n);
-  vert9_.resize(9 * static_cast<std::size_t>(n));
-  for (int s = 0; s < n; ++s)
-    for (int e = 0; e < 3; ++e)
-      for (int k = 0; k < 3; ++k) vert9_[9 * static_cast<std::size_t>(s) + 3 * e + k] = tri_[3 * static_cast<std::size_t>(s) + e][k];
 }
 
-int TriangleBvh::build(int first, int count, int leaf_size, std::vector<Eigen::Vector3d>& centroids, int depth) {
-  const int index = static_cast<int>(nodes_.size());
-  nodes_.emplace_back();
-  poles_.emplace_back();
+void TriangleBvh::build(int index, int first, int count, const BuildData& data, int depth) {
   Node node;
   Multipole pole;
   node.lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
@@ -203,35 +225,34 @@ int TriangleBvh::build(int first, int count, int leaf_size, std::vector<Eigen::V
   Eigen::Vector3d weighted = Eigen::Vector3d::Zero();
   double area_sum = 0;
   pole.area_normal.setZero();
+  const auto& centroids = data.centroids;
   for (int s = first; s < first + count; ++s) {
     const int f = face_ids_[s];
-    const Eigen::Vector3d& a = tri_[3 * f];
-    const Eigen::Vector3d& b = tri_[3 * f + 1];
-    const Eigen::Vector3d& c = tri_[3 * f + 2];
+    const Eigen::Vector3d& a = data.vertices[3 * static_cast<std::size_t>(f)];
+    const Eigen::Vector3d& b = data.vertices[3 * static_cast<std::size_t>(f) + 1];
+    const Eigen::Vector3d& c = data.vertices[3 * static_cast<std::size_t>(f) + 2];
     node.lo = node.lo.cwiseMin(a).cwiseMin(b).cwiseMin(c);
     node.hi = node.hi.cwiseMax(a).cwiseMax(b).cwiseMax(c);
     clo = clo.cwiseMin(centroids[f]);
     chi = chi.cwiseMax(centroids[f]);
-    const Eigen::Vector3d an = 0.5 * (b - a).cross(c - a);
-    const double area = an.norm();
-    pole.area_normal += an;
-    weighted += area * centroids[f];
-    area_sum += area;
+    pole.area_normal += data.area_normals[f];
+    weighted += data.areas[f] * centroids[f];
+    area_sum += data.areas[f];
   }
   pole.centre = area_sum > 0 ? Eigen::Vector3d(weighted / area_sum) : Eigen::Vector3d(0.5 * (node.lo + node.hi));
   pole.moment.setZero();
   for (int s = first; s < first + count; ++s) {
     const int f = face_ids_[s];
-    for (int e = 0; e < 3; ++e) pole.radius = std::max(pole.radius, (tri_[3 * f + e] - pole.centre).norm());
-    const Eigen::Vector3d an = 0.5 * (tri_[3 * f + 1] - tri_[3 * f]).cross(tri_[3 * f + 2] - tri_[3 * f]);
-    pole.moment += (centroids[f] - pole.centre) * an.transpose();
+    for (int e = 0; e < 3; ++e)
+      pole.radius = std::max(pole.radius, (data.vertices[3 * static_cast<std::size_t>(f) + e] - pole.centre).norm());
+    pole.moment += (centroids[f] - pole.centre) * data.area_normals[f].transpose();
   }
   poles_[index] = pole;
-  if (count <= leaf_size || depth > 60) {
+  if (count <= data.leaf_size || depth > 60) {
     node.first = first;
     node.count = count;
     nodes_[index] = node;
-    return index;
+    return;
   }
   int axis = 0;
   const Eigen::Vector3d extent = chi - clo;
@@ -243,11 +264,15 @@ int TriangleBvh::build(int first, int count, int leaf_size, std::vector<Eigen::V
                      if (centroids[x][axis] != centroids[y][axis]) return centroids[x][axis] < centroids[y][axis];
                      return x < y;
                    });
+  const int right = index + 1 + subtree_nodes(mid - first, data.leaf_size, depth + 1);
+  node.right = right;
   nodes_[index] = node;
-  build(first, mid - first, leaf_size, centroids, depth + 1);
-  const int right = build(mid, first + count - mid, leaf_size, centroids, depth + 1);
-  nodes_[index].right = right;
-  return index;
+  // Disjoint ranges of face_ids_ and of the node arrays: the subtrees build independently.
+#pragma omp task if (count > 8192) default(shared) firstprivate(index, first, mid, depth)
+  build(index + 1, first, mid - first, data, depth + 1);
+#pragma omp task if (count > 8192) default(shared) firstprivate(right, mid, first, count, depth)
+  build(right, mid, first + count - mid, data, depth + 1);
+#pragma omp taskwait
 }
 
 TriangleBvh::Nearest TriangleBvh::nearest(const Eigen::Vector3d& p, int hint_face) const {
@@ -324,7 +349,7 @@ void TriangleBvh::gather(const ScratchVector<int>& slots, FaceSoA& out) const {
   out.degenerate.resize(K);
   for (std::size_t t = 0; t < K; ++t) {
     const int s = slots[t];
-    const double* src = &vert9_[9 * static_cast<std::size_t>(s)];
+    const double* src = row9(s);
     for (int k = 0; k < 9; ++k) out.v[k][t] = src[k];
     out.degenerate[t] = degenerate_[s];
   }
@@ -465,7 +490,7 @@ void TriangleBvh::nearest_in_list8(const Eigen::Vector3d* points, int n, const C
   }
   const bool own_rows = list.v9.size() == 9 * K;
   auto row_of = [&](std::size_t t) {
-    return own_rows ? &list.v9[9 * t] : &vert9_[9 * static_cast<std::size_t>(list.slot[t])];
+    return own_rows ? &list.v9[9 * t] : row9(list.slot[t]);
   };
   thread_local ScratchVector<const double*> rows;
   thread_local ScratchVector<unsigned char> need;
@@ -552,7 +577,7 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
   // Vertex rows (9 doubles) of the faces: the enclosing list's copies (in cache) or the tree's.
   const bool rows_from_list = from && from->v9.size() == 9 * from->size();
   auto row_of = [&](std::size_t t, int s) {
-    return rows_from_list ? &from->v9[9 * t] : &vert9_[9 * static_cast<std::size_t>(s)];
+    return rows_from_list ? &from->v9[9 * t] : row9(s);
   };
   const double* ref_row = nullptr;
   if (from) {

@@ -193,7 +193,11 @@ class TriangleBvh {
     Eigen::Vector3d q{0, 0, 0}, u{0, 0, 0};
   };
   Measured measure(const Eigen::Vector3d& c, int slot) const;
-  int build(int first, int count, int leaf_size, std::vector<Eigen::Vector3d>& centroids, int depth);
+  // Builds the subtree of faces [first, first + count) into node `index` (nodes_ pre-sized; the
+  // children's indices follow from subtree_nodes, so subtrees are built as parallel tasks).
+  struct BuildData;
+  void build(int index, int first, int count, const BuildData& data, int depth);
+  static int subtree_nodes(int count, int leaf_size, int depth);
   // Depth-first traversal from the root: visit(id, node) handles the node (a leaf's faces too)
   // and returns whether to go on into an inner node's children.
   template <class Visit>
@@ -213,10 +217,12 @@ class TriangleBvh {
   std::vector<Node> nodes_;
   std::vector<Multipole> poles_;
   std::vector<Eigen::Vector3d> tri_;   // 3 vertices per triangle, in tree order
+  // Slot s's vertices a, b, c as 9 contiguous doubles (x, y, z each).
+  const double* row9(int s) const { return tri_[3 * static_cast<std::size_t>(s)].data(); }
+  static_assert(sizeof(Eigen::Vector3d) == 3 * sizeof(double), "Vector3d must be 3 packed doubles");
   std::vector<int> face_ids_;          // tree order -> mesh face
   std::vector<unsigned char> degenerate_;   // tree order: zero-area triangle
   std::vector<int> slot_of_face_;      // mesh face -> tree order
-  std::vector<double> vert9_;          // tree order: a, b, c (x, y, z each), 9 doubles per face
   double coord_scale_ = 0;
   double mean_edge_ = 0;               // mean edge length (mm)
 };
