@@ -188,7 +188,7 @@ struct BlockSweep {
           }
       return;
     }
-    if (s > 2 && list.size() > 8) {
+    if (s > 4 && list.size() > 8) {
       children(i0, j0, k0, s, &list, level);
       return;
     }

@@ -494,8 +494,11 @@ void TriangleBvh::nearest_in_list8(const Eigen::Vector3d* points, int n, const C
   };
   thread_local ScratchVector<const double*> rows;
   thread_local ScratchVector<unsigned char> need;
-  // Upper bound: the list's first face (its reference, nearest to the block's centre).
-  const std::size_t first = 0;
+  // Upper bound: the face with the lowest half-space bound at the points' centre.
+  thread_local ScratchVector<double> lower;
+  Eigen::Vector3d g = Eigen::Vector3d::Zero();
+  for (int v = 0; v < n; ++v) g += points[v];
+  const std::size_t first = list.bounds(g / n, lower);
   if (degenerate_[list.slot[first]]) {
     for (int v = 0; v < 8; ++v) B[v] = tri_distance_sq(Eigen::Vector3d(X[v], Y[v], Z[v]), list.slot[first]);
   } else {
@@ -508,8 +511,8 @@ void TriangleBvh::nearest_in_list8(const Eigen::Vector3d* points, int n, const C
   needed8(X, Y, Z, cut, list.a.data(), list.ux.data(), list.uy.data(), list.uz.data(), K, need.data());
   rows.resize(K);
   std::size_t m = 0, measured = 1;
-  for (std::size_t t = 1; t < K; ++t) {
-    if (!need[t]) continue;
+  for (std::size_t t = 0; t < K; ++t) {
+    if (!need[t] || t == first) continue;
     ++measured;
     if (degenerate_[list.slot[t]]) {
       for (int v = 0; v < 8; ++v)
