@@ -3,6 +3,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <numeric>
 #include <limits>
@@ -267,22 +268,29 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
   constexpr int B = 8;
   const int bx = (nx + B - 1) / B, by = (ny + B - 1) / B, bz = (nz + B - 1) / B;
   const long blocks = static_cast<long>(bx) * by * bz;
-  const long bchunk = std::max(1L, blocks / std::clamp<long>(static_cast<long>(nvox / 100000), 1, 50));
   long list_voxels = 0, exact_evaluations = 0;
-  for (long b0 = 0; b0 < blocks; b0 += bchunk) {
-    const long b1 = std::min(blocks, b0 + bchunk);
+  // One parallel region (one barrier: the blocks' costs vary widely, so every barrier would idle
+  // a thread); the calling thread reports progress between its blocks.
+  std::atomic<long> done{0};
 #pragma omp parallel if (par) reduction(+ : list_voxels, exact_evaluations)
-    {
-      BlockSweep sweep{bvh, grid, dist, static_cast<std::size_t>(params_.max_block_candidates), {}, 0, 0};
-#pragma omp for schedule(dynamic, 1)
-      for (long b = b0; b < b1; ++b)
-        sweep.process(static_cast<int>(b % bx) * B, static_cast<int>((b / bx) % by) * B,
-                      static_cast<int>(b / (static_cast<long>(bx) * by)) * B, B, nullptr, 0);
-      list_voxels += sweep.list_voxels;
-      exact_evaluations += sweep.exact_evaluations;
+  {
+    BlockSweep sweep{bvh, grid, dist, static_cast<std::size_t>(params_.max_block_candidates), {}, 0, 0};
+    const bool reporter = omp_get_thread_num() == 0;
+    long next_report = blocks / 50;
+#pragma omp for schedule(dynamic, 1) nowait
+    for (long b = 0; b < blocks; ++b) {
+      sweep.process(static_cast<int>(b % bx) * B, static_cast<int>((b / bx) % by) * B,
+                    static_cast<int>(b / (static_cast<long>(bx) * by)) * B, B, nullptr, 0);
+      const long d = done.fetch_add(1, std::memory_order_relaxed) + 1;
+      if (reporter && d >= next_report) {
+        progress.update((1.0 - sign_share) * static_cast<double>(d) / blocks, "distance");
+        next_report = d + blocks / 50;
+      }
     }
-    progress.update((1.0 - sign_share) * static_cast<double>(b1) / blocks, "distance");
+    list_voxels += sweep.list_voxels;
+    exact_evaluations += sweep.exact_evaluations;
   }
+  progress.update(1.0 - sign_share, "distance");
 
   const double t_distance = timer.seconds();
   // 2. Sign.
