@@ -214,7 +214,12 @@ struct BlockSweep {
                 pts[n] = grid.voxel_world(ii, jj, kk);
                 idx[n++] = grid.linear_index(ii, jj, kk);
               }
-          bvh.nearest_in_list8(pts, n, list, tol, d2, &exact_evaluations);
+          // The group's full 2³ box (its voxels are corners of it).
+          const Eigen::Vector3d o = grid.voxel_world(i, j, k);
+          const Eigen::Vector3d box[4] = {grid.to_world(Eigen::Vector3d(i + 0.5, j + 0.5, k + 0.5)),
+                                          0.5 * (grid.voxel_world(i + 1, j, k) - o), 0.5 * (grid.voxel_world(i, j + 1, k) - o),
+                                          0.5 * (grid.voxel_world(i, j, k + 1) - o)};
+          bvh.nearest_in_list8(pts, n, list, tol, d2, &exact_evaluations, box);
           for (int v = 0; v < n; ++v) dist[idx[v]] = static_cast<float>(std::sqrt(d2[v]));
           list_voxels += n;
         }

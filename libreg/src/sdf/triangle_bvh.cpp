@@ -4,6 +4,7 @@
 #include "reg/sdf/triangle_bvh.hpp"
 
 #include <Eigen/Geometry>
+#include <Eigen/LU>
 #include <algorithm>
 #include <bit>
 #include <cstdint>
@@ -470,10 +471,26 @@ REG_SIMD_CLONES void needed8(const double* X, const double* Y, const double* Z, 
     P[t] = static_cast<unsigned char>(need);
   }
 }
+// The same for points inside the box g + Σ s_k a_k, |s_k| ≤ 1 (G = g; H = a1, a2, a3, 9
+// doubles), given a linear model of their cuts, cut_v ≤ C + Σ_k β_k s_vk (F = C, W = β): with
+// α_k = u_t·a_k, ℓ_t(p_v) = ℓ_t(g) + Σ_k s_vk α_k < cut_v for some v implies
+// ℓ_t(g) − Σ_k |β_k − α_k| < C, which is tested instead (about half the work).
+REG_SIMD_CLONES void needed_box(const double* G, const double* H, const double* W, double F, const double* A,
+                                const double* UX, const double* UY, const double* UZ, std::size_t K, unsigned char* P) {
+  const double gx = G[0], gy = G[1], gz = G[2];
+#pragma omp simd
+  for (std::size_t t = 0; t < K; ++t) {
+    const double ell = A[t] + UX[t] * gx + UY[t] * gy + UZ[t] * gz;
+    const double s1 = std::abs(W[0] - (UX[t] * H[0] + UY[t] * H[1] + UZ[t] * H[2]));
+    const double s2 = std::abs(W[1] - (UX[t] * H[3] + UY[t] * H[4] + UZ[t] * H[5]));
+    const double s3 = std::abs(W[2] - (UX[t] * H[6] + UY[t] * H[7] + UZ[t] * H[8]));
+    P[t] = static_cast<unsigned char>(ell - ((s1 + s2) + s3) < F);
+  }
+}
 }  // namespace
 
 void TriangleBvh::nearest_in_list8(const Eigen::Vector3d* points, int n, const CandidateList& list, double tol,
-                                   double* out, long* evaluations) const {
+                                   double* out, long* evaluations, const Eigen::Vector3d* box) const {
   if (n <= 0) return;
   const std::size_t K = list.size();
   if (K == 0) {
@@ -498,7 +515,9 @@ void TriangleBvh::nearest_in_list8(const Eigen::Vector3d* points, int n, const C
   thread_local ScratchVector<double> lower;
   Eigen::Vector3d g = Eigen::Vector3d::Zero();
   for (int v = 0; v < n; ++v) g += points[v];
-  const std::size_t first = list.bounds(g / n, lower);
+  g /= n;
+  if (box) g = box[0];
+  const std::size_t first = list.bounds(g, lower);
   if (degenerate_[list.slot[first]]) {
     for (int v = 0; v < 8; ++v) B[v] = tri_distance_sq(Eigen::Vector3d(X[v], Y[v], Z[v]), list.slot[first]);
   } else {
@@ -508,7 +527,32 @@ void TriangleBvh::nearest_in_list8(const Eigen::Vector3d* points, int n, const C
   for (int v = 0; v < 8; ++v) cut[v] = std::sqrt(B[v]) + tol;
   // Faces whose half-space bound is below the cut at some point; the others cannot be nearer.
   need.resize(K);
-  needed8(X, Y, Z, cut, list.a.data(), list.ux.data(), list.uy.data(), list.uz.data(), K, need.data());
+  if (box) {
+    // The points' box coordinates s_v (p_v = g + Σ s_vk a_k) and a least-squares linear model of
+    // their cuts, made an upper bound by its largest misfit (any model is valid).
+    Eigen::Matrix3d M;
+    for (int k = 0; k < 3; ++k) M.col(k) = box[1 + k];
+    const Eigen::Matrix3d Minv = M.inverse();
+    double S[8][3], C = 0, W[3] = {0, 0, 0};
+    for (int v = 0; v < 8; ++v) {
+      const Eigen::Vector3d sv = Minv * (Eigen::Vector3d(X[v], Y[v], Z[v]) - g);
+      for (int k = 0; k < 3; ++k) {
+        S[v][k] = sv[k];
+        W[k] += cut[v] * sv[k] / 8;
+      }
+      C += cut[v] / 8;
+    }
+    double E = -std::numeric_limits<double>::infinity();
+    for (int v = 0; v < 8; ++v) E = std::max(E, cut[v] - (C + W[0] * S[v][0] + W[1] * S[v][1] + W[2] * S[v][2]));
+    const double F = C + E + tol;   // tol covers the rounding of the rearranged bounds
+    const double G[3] = {g.x(), g.y(), g.z()};
+    double H[9];
+    for (int k = 0; k < 3; ++k)
+      for (int d = 0; d < 3; ++d) H[3 * k + d] = box[1 + k][d];
+    needed_box(G, H, W, F, list.a.data(), list.ux.data(), list.uy.data(), list.uz.data(), K, need.data());
+  } else {
+    needed8(X, Y, Z, cut, list.a.data(), list.ux.data(), list.uy.data(), list.uz.data(), K, need.data());
+  }
   rows.resize(K);
   std::size_t m = 0, measured = 1;
   for (std::size_t t = 0; t < K; ++t) {

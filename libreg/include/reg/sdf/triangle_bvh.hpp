@@ -160,9 +160,11 @@ class TriangleBvh {
   // minimum of point_triangle_distance_sq over the list's faces for each point: the list's first
   // face (its reference) gives each point an upper bound; every face whose half-space bound is
   // below it (+ tol) at some point is measured at all points, vectorised over the points. The
-  // list must contain a nearest face of every point.
+  // list must contain a nearest face of every point. With box = {g, a1, a2, a3} (mm) holding
+  // every point (p = g + Σ s_k a_k, |s_k| ≤ 1; e.g. a 2³ group of voxels), the bounds are tested
+  // for the box at once, against a linear model of the points' upper bounds (same answer, less work).
   void nearest_in_list8(const Eigen::Vector3d* points, int n, const CandidateList& list, double tol, double* out,
-                        long* evaluations = nullptr) const;
+                        long* evaluations = nullptr, const Eigen::Vector3d* box = nullptr) const;
   // Exact squared distance (mm²) from p to the face in tree slot `slot` (the same arithmetic
   // as point_triangle_distance_sq on the mesh's face slot_face(slot)).
   double slot_distance_sq(const Eigen::Vector3d& p, int slot) const;
