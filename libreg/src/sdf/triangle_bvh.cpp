@@ -210,6 +210,7 @@ TriangleBvh::TriangleBvh(const TriangleMesh& mesh, int leaf_size) {
     for (int e = 0; e < 3; ++e) tri_[3 * s + e] = data.vertices[3 * static_cast<std::size_t>(f) + e];
     degenerate_[s] = is_degenerate(tri_[3 * s], tri_[3 * s + 1], tri_[3 * s + 2]);
   }
+  any_degenerate_ = std::find(degenerate_.begin(), degenerate_.end(), 1) != degenerate_.end();
   // The mean edge length in face order (a fixed summation order, whatever the threads).
   for (int s = 0; s < n; ++s)
     for (int e = 0; e < 3; ++e) edge_sum += (tri_[3 * s + (e + 1) % 3] - tri_[3 * s + e]).norm() / (3.0 * n);
@@ -555,15 +556,24 @@ void TriangleBvh::nearest_in_list8(const Eigen::Vector3d* points, int n, const C
   }
   rows.resize(K);
   std::size_t m = 0, measured = 1;
-  for (std::size_t t = 0; t < K; ++t) {
-    if (!need[t] || t == first) continue;
-    ++measured;
-    if (degenerate_[list.slot[t]]) {
-      for (int v = 0; v < 8; ++v)
-        B[v] = std::min(B[v], tri_distance_sq(Eigen::Vector3d(X[v], Y[v], Z[v]), list.slot[t]));
-      continue;
+  need[first] = 0;
+  if (!any_degenerate_) {   // branch-free compaction
+    for (std::size_t t = 0; t < K; ++t) {
+      rows[m] = row_of(t);
+      m += need[t];
     }
-    rows[m++] = row_of(t);
+    measured += m;
+  } else {
+    for (std::size_t t = 0; t < K; ++t) {
+      if (!need[t]) continue;
+      ++measured;
+      if (degenerate_[list.slot[t]]) {
+        for (int v = 0; v < 8; ++v)
+          B[v] = std::min(B[v], tri_distance_sq(Eigen::Vector3d(X[v], Y[v], Z[v]), list.slot[t]));
+        continue;
+      }
+      rows[m++] = row_of(t);
+    }
   }
   min_distances8(X, Y, Z, rows.data(), m, B);
   for (int v = 0; v < n; ++v) out[v] = B[v];
@@ -698,7 +708,7 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
   const double* v[9];
   for (int k = 0; k < 9; ++k) v[k] = faces.v[k].data();
   soa_distances(c, v, K, D, QX, QY, QZ);
-  for (std::size_t t = 0; t < K; ++t)
+  for (std::size_t t = 0; t < K && any_degenerate_; ++t)
     if (degenerate_[pending[t]]) {
       Eigen::Vector3d q;
       D[t] = tri_distance_sq(c, pending[t], &q);

@@ -224,6 +224,7 @@ class TriangleBvh {
   static_assert(sizeof(Eigen::Vector3d) == 3 * sizeof(double), "Vector3d must be 3 packed doubles");
   std::vector<int> face_ids_;          // tree order -> mesh face
   std::vector<unsigned char> degenerate_;   // tree order: zero-area triangle
+  bool any_degenerate_ = false;
   std::vector<int> slot_of_face_;      // mesh face -> tree order
   double coord_scale_ = 0;
   double mean_edge_ = 0;               // mean edge length (mm)
