@@ -168,6 +168,43 @@ TEST(PointTriangle, VectorisedListMinimumIsBitwiseScalar) {
   EXPECT_EQ(mismatches, 0);
 }
 
+// The 8-point list minimum (voxel groups), with and without the box test, is the brute-force
+// minimum over the list bit for bit, for points at a block's corners near the faces.
+TEST(PointTriangle, EightPointListMinimumIsBitwiseScalar) {
+  const TriangleMesh m = make_torus(4, 1.5, 40, 16);
+  const TriangleBvh bvh(m);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-6, 6);
+  int mismatches = 0, lanes = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    // A 2³ box (random orientation and spacing) and its list, proven for its bounding ball.
+    const Vector3d g(u(rng), u(rng), 0.3 * u(rng));
+    const Eigen::Matrix3d R = Eigen::AngleAxisd(u(rng), Vector3d(u(rng), u(rng), 1).normalized()).toRotationMatrix();
+    const Vector3d h(0.1 + 0.05 * std::abs(u(rng)), 0.2, 0.15 + 0.05 * std::abs(u(rng)));
+    Vector3d box[4] = {g, h[0] * R.col(0), h[1] * R.col(1), h[2] * R.col(2)};
+    TriangleBvh::CandidateList list;
+    const double r = (box[1] + box[2] + box[3]).norm() * (1 + 1e-12);
+    ASSERT_TRUE(bvh.block_candidates(g, r, bvh.nearest(g).face, list, 100000));
+    // 1 to 8 of the box's corners (partial groups at a grid's edge).
+    const int n = 1 + trial % 8;
+    Vector3d pts[8];
+    for (int v = 0; v < n; ++v)
+      pts[v] = g + ((v & 1) ? 1 : -1) * box[1] + ((v & 2) ? 1 : -1) * box[2] + ((v & 4) ? 1 : -1) * box[3];
+    double a[8], b[8];
+    bvh.nearest_in_list8(pts, n, list, 1e-9, a);
+    bvh.nearest_in_list8(pts, n, list, 1e-9, b, nullptr, box);
+    for (int v = 0; v < n; ++v) {
+      double brute = std::numeric_limits<double>::infinity();
+      for (const auto& t : m.faces)
+        brute = std::min(brute, point_triangle_distance_sq(pts[v], m.vertices[t[0]], m.vertices[t[1]], m.vertices[t[2]]));
+      mismatches += (a[v] != brute) + (b[v] != brute);
+      ++lanes;
+    }
+  }
+  EXPECT_EQ(lanes, 37 * 36 + 10);   // Σ (1 + trial % 8) over 300 trials
+  EXPECT_EQ(mismatches, 0);
+}
+
 TEST(Shapes, ClosedAndOutward) {
   for (const TriangleMesh& m : {make_icosphere(3, 2), make_box(Vector3d(0, 0, 0), Vector3d(1, 2, 3)),
                                 make_torus(3, 1, 24, 12)}) {
@@ -338,6 +375,54 @@ TEST(MeshSdf, MeshWithHoleDuplicatedFacesAndSelfIntersection) {
   const ImageF fs = MeshDistanceField().run(two, g).distance;
   EXPECT_LE(check_field(two, fs, true, 0.05), 1e-4);
   EXPECT_LT(fs.at(6, 6, 6), 0);
+}
+
+// On closed cycles the sign is propagated between voxels joined by surface-free segments and w
+// is evaluated once per set: the signs must be those of w at every voxel (winding_everywhere),
+// on the robustness cases: a grid-aligned cube, two spheres 0.1 mm apart, overlapping spheres
+// in one mesh (self-intersecting, w = 2 inside both) and a torus on an oblique grid.
+TEST(MeshSdf, SignPropagationMatchesWindingEverywhere) {
+  std::vector<std::pair<TriangleMesh, Geometry>> cases;
+  cases.emplace_back(make_box(Vector3d(2, 2, 2), Vector3d(8, 8, 8)), cube_grid(11, 1.0, Vector3d(0, 0, 0)));
+  {
+    double ext = 0;
+    for (const auto& v : make_icosphere(4, 3).vertices) ext = std::max(ext, v.x());
+    TriangleMesh m = make_icosphere(4, 3, Vector3d(-ext - 0.05, 0.2, 0.3));
+    const TriangleMesh b = make_icosphere(4, 3, Vector3d(ext + 0.05, 0.2, 0.3));
+    const int off = static_cast<int>(m.vertices.size());
+    m.vertices.insert(m.vertices.end(), b.vertices.begin(), b.vertices.end());
+    for (const auto& f : b.faces) m.faces.emplace_back(f[0] + off, f[1] + off, f[2] + off);
+    Geometry g;
+    g.size = {21, 11, 11};
+    g.origin = Vector3d(-10, -5, -5);
+    cases.emplace_back(m, g);
+  }
+  {
+    TriangleMesh two = make_icosphere(4, 2, Vector3d(-1.5, 0, 0));
+    const TriangleMesh other = make_icosphere(4, 2, Vector3d(1.5, 0, 0));
+    const int off = static_cast<int>(two.vertices.size());
+    two.vertices.insert(two.vertices.end(), other.vertices.begin(), other.vertices.end());
+    for (const auto& f : other.faces) two.faces.emplace_back(f[0] + off, f[1] + off, f[2] + off);
+    cases.emplace_back(two, cube_grid(13, 1.0, Vector3d(-6, -6, -6)));
+  }
+  {
+    Geometry g = cube_grid(34, 0.4, Vector3d(-6.5, -6.8, -6.1));
+    g.direction = Eigen::AngleAxisd(0.4, Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+    cases.emplace_back(make_torus(4, 1.5, 30, 14), g);
+  }
+  for (const auto& [mesh, grid] : cases) {
+    ASSERT_TRUE(is_closed_cycle(mesh));
+    MeshSdfParams every;
+    every.winding_everywhere = true;
+    const MeshSdfResult a = MeshDistanceField().run(mesh, grid);
+    const MeshSdfResult b = MeshDistanceField(every).run(mesh, grid);
+    EXPECT_LT(a.report.details["winding_evaluations"].get<long>(), static_cast<long>(grid.voxel_count() / 4));
+    EXPECT_EQ(b.report.details["winding_evaluations"].get<long>(), static_cast<long>(grid.voxel_count()));
+    int inside = 0;
+    for (const float v : b.distance.voxels) inside += v < 0;
+    EXPECT_GT(inside, 20);
+    EXPECT_EQ(a.distance.voxels, b.distance.voxels);   // same distances and the same signs
+  }
 }
 
 TEST(MeshSdf, OpenHemisphereUnsignedOnAnisotropicGrid) {

@@ -307,7 +307,7 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
   } else if (params_.sign == SignMethod::Winding) {
     inside.assign(nvox, 0);
     const double thr = params_.winding_threshold, beta = params_.winding_beta;
-    if (edges.unbalanced == 0) {
+    if (edges.unbalanced == 0 && !params_.winding_everywhere) {
       // Closed cycle: w is constant on sets of voxels joined by surface-free segments.
       DisjointSets sets(nvox);
       const double len[3] = {grid.spacing[0], grid.spacing[1], grid.spacing[2]};
@@ -345,7 +345,7 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
       winding_evaluations = static_cast<long>(roots.size());
       components = winding_evaluations;
     } else {
-      // Open or unbalanced surface: w varies continuously, so evaluate it everywhere.
+      // Open or unbalanced surface (w varies continuously) or on request: evaluate it everywhere.
       for (long r0 = 0; r0 < rows; r0 += chunk) {
         const long r1 = std::min(rows, r0 + chunk);
 #pragma omp parallel for schedule(dynamic, 1) if (par)

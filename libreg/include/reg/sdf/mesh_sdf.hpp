@@ -39,6 +39,9 @@ struct MeshSdfParams {
   SignMethod sign = SignMethod::Winding;
   double winding_threshold = 0.5;  // inside where w > threshold
   double winding_beta = 2.0;       // Barill et al.'s accuracy parameter (≤ 0: exact sums)
+  // Evaluate w at every voxel even on a closed cycle (the reference for the propagation, which
+  // gives the same signs; slower).
+  bool winding_everywhere = false;
   int leaf_size = 4;               // triangles per BVH leaf
   // Largest candidate list of a 2³ voxel block (4³ blocks: 4×, 8³ blocks: 16×). A block whose
   // list would be longer uses its parent's list or splits; single voxels fall back to a pruned
