@@ -144,11 +144,12 @@ void parity_inside(const TriangleMesh& mesh, const Geometry& g, std::vector<unsi
 
 // Exact distances on one block of voxels (size 8, 4 or 2 per axis), recursively. A block whose
 // bounding ball is provably served by a list of faces (TriangleBvh::block_candidates: from the
-// BVH for 8³ blocks, from the enclosing block's list below) hands the list to its 8 children;
-// 2³ blocks give every voxel the exact minimum over their list (TriangleBvh::nearest_in_list:
-// half-space bounds skip the faces that cannot win, the rest are measured vectorised). A block
-// whose list would be too long uses its parent's list or splits; a single voxel then runs one
-// pruned BVH query.
+// BVH for 8³ blocks, from the enclosing 8³ list for 4³ blocks) hands an 8³ list to its 4³
+// children; a 4³ list serves its voxels directly, in 2³ groups of 8 points
+// (TriangleBvh::nearest_in_list8: the list's half-space bounds, tested for the group's box,
+// skip the faces that cannot win; the rest are measured at the 8 points in one vector). A block
+// whose list would be too long uses its parent's list or splits (its 2³ children then query the
+// BVH); a single voxel then runs one pruned BVH query.
 struct BlockSweep {
   const TriangleBvh& bvh;
   const Geometry& grid;
@@ -309,26 +310,51 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
     const double thr = params_.winding_threshold, beta = params_.winding_beta;
     if (edges.unbalanced == 0 && !params_.winding_everywhere) {
       // Closed cycle: w is constant on sets of voxels joined by surface-free segments.
-      DisjointSets sets(nvox);
+      // The sets are unique (connected components) and a set's root is its lowest index, so
+      // the result does not depend on the order of the unions: z slabs are joined in parallel
+      // (their unions stay inside the slab), then across the slabs' borders.
+      DisjointSets sets(0);
+      sets.parent.resize(nvox);
       const double len[3] = {grid.spacing[0], grid.spacing[1], grid.spacing[2]};
       auto joined = [&](std::size_t a, std::size_t b, double l) {
         // float storage rounds by at most 2^-24 relative: the margin keeps the test conservative
         return static_cast<double>(dist[a]) + static_cast<double>(dist[b]) > l * (1 + 1e-6) + 1e-9;
       };
-      for (int k = 0; k < nz; ++k)
-        for (int j = 0; j < ny; ++j)
-          for (int i = 0; i < nx; ++i) {
-            const std::size_t a = grid.linear_index(i, j, k);
-            if (i + 1 < nx && joined(a, a + 1, len[0])) sets.unite(static_cast<int>(a), static_cast<int>(a + 1));
-            if (j + 1 < ny && joined(a, a + nx, len[1])) sets.unite(static_cast<int>(a), static_cast<int>(a + nx));
-            const std::size_t up = a + static_cast<std::size_t>(nx) * ny;
-            if (k + 1 < nz && joined(a, up, len[2])) sets.unite(static_cast<int>(a), static_cast<int>(up));
-          }
+      const std::size_t plane = static_cast<std::size_t>(nx) * ny;
+      const int slabs = par ? std::min(nz, 16) : 1;
+      auto slab_start = [&](int s) { return static_cast<int>(static_cast<long>(s) * nz / slabs); };
+#pragma omp parallel for schedule(dynamic, 1) if (par)
+      for (int sl = 0; sl < slabs; ++sl) {
+        const int k0 = slab_start(sl), k1 = slab_start(sl + 1);
+        for (std::size_t v = k0 * plane; v < k1 * plane; ++v) sets.parent[v] = static_cast<int>(v);
+        for (int k = k0; k < k1; ++k)
+          for (int j = 0; j < ny; ++j)
+            for (int i = 0; i < nx; ++i) {
+              const std::size_t a = grid.linear_index(i, j, k);
+              if (i + 1 < nx && joined(a, a + 1, len[0])) sets.unite(static_cast<int>(a), static_cast<int>(a + 1));
+              if (j + 1 < ny && joined(a, a + nx, len[1])) sets.unite(static_cast<int>(a), static_cast<int>(a + nx));
+              if (k + 1 < k1 && joined(a, a + plane, len[2])) sets.unite(static_cast<int>(a), static_cast<int>(a + plane));
+            }
+      }
+      for (int sl = 1; sl < slabs; ++sl) {
+        const std::size_t base = static_cast<std::size_t>(slab_start(sl) - 1) * plane;
+        for (std::size_t a = base; a < base + plane; ++a)
+          if (joined(a, a + plane, len[2])) sets.unite(static_cast<int>(a), static_cast<int>(a + plane));
+      }
+      // Every voxel's root (read-only walks, in parallel).
+      std::vector<int> root(nvox);
+#pragma omp parallel for schedule(static) if (par)
+      for (long v = 0; v < static_cast<long>(nvox); ++v) {
+        int x = static_cast<int>(v);
+        while (sets.parent[x] != x) x = sets.parent[x];
+        root[v] = x;
+      }
       // Representative of each set: its voxel farthest from the surface (lowest index on ties).
-      std::vector<int> rep(nvox, -1);
+      std::vector<int> rep = std::move(sets.parent);
+      std::fill(rep.begin(), rep.end(), -1);
       for (std::size_t v = 0; v < nvox; ++v) {
-        const int root = sets.find(static_cast<int>(v));
-        if (rep[root] < 0 || dist[v] > dist[rep[root]]) rep[root] = static_cast<int>(v);
+        const int r = root[v];
+        if (rep[r] < 0 || dist[v] > dist[rep[r]]) rep[r] = static_cast<int>(v);
       }
       std::vector<int> roots;
       for (std::size_t v = 0; v < nvox; ++v)
@@ -341,7 +367,8 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
         root_inside[s] = bvh.winding_number(grid.voxel_world(i, j, k), beta) > thr;
       }
       for (std::size_t s = 0; s < roots.size(); ++s) rep[roots[s]] = root_inside[s] ? -2 : -3;
-      for (std::size_t v = 0; v < nvox; ++v) inside[v] = rep[sets.find(static_cast<int>(v))] == -2;
+#pragma omp parallel for schedule(static) if (par)
+      for (long v = 0; v < static_cast<long>(nvox); ++v) inside[v] = rep[root[v]] == -2;
       winding_evaluations = static_cast<long>(roots.size());
       components = winding_evaluations;
     } else {

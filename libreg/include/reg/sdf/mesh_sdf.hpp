@@ -3,11 +3,12 @@
 //
 // Distance: exact Euclidean point–triangle distance (to floating point) at every voxel
 // centre: the minimum over all faces, with no narrow band and no propagation approximation.
-// The grid is swept in blocks of 8³ → 4³ → 2³ voxels: every block proves (from one BVH pass
-// for 8³ blocks, from its parent's list below) which faces can be nearest anywhere in its
-// bounding ball (TriangleBvh::block_candidates) and its voxels take the exact minimum over
-// them (vectorised). Where a list would exceed max_block_candidates a block splits or uses
-// its parent's list; a single voxel then runs a pruned BVH query.
+// The grid is swept in blocks of 8³ → 4³ voxels: every block proves (from one BVH pass for 8³
+// blocks, from its parent's list for 4³ blocks) which faces can be nearest anywhere in its
+// bounding ball (TriangleBvh::block_candidates), and its voxels take the exact minimum over
+// them, 8 voxels (a 2³ group) at a time, vectorised over the voxels. Where a list would exceed
+// max_block_candidates a block splits or uses its parent's list; a single voxel then runs a
+// pruned BVH query.
 //
 // Sign (inside negative):
 //   Winding (default): thresholded generalised winding number w > winding_threshold (0.5)
