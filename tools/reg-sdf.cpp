@@ -28,7 +28,7 @@ int main(int argc, char** argv) {
       "  HDF5 (.h5) dataset --dataset with the same metadata as attributes.",
       "reg-sdf prone_skin.ply -o sdf_p.nii.gz --grid 64 --margin 10 --with supine_skin.ply");
   std::string input, output, sign = "winding", dataset = "image";
-  bool unsigned_field = false, normalise = false, border_outside = false;
+  bool unsigned_field = false, normalise = false, border_outside = false, winding_everywhere = false;
   double threshold = 0.5;
   regtool::GridOptions grid;
   tool.app.add_option("input", input, "Triangle mesh (.ply .obj .stl .off) or mask image (.nii .nii.gz .h5)")->required();
@@ -39,6 +39,9 @@ int main(int argc, char** argv) {
   tool.app.add_option("--winding-threshold", threshold, "Inside where the winding number exceeds this")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  tool.app.add_flag("--winding-everywhere", winding_everywhere,
+                    "Evaluate the winding number at every voxel, also on closed surfaces (where by default it is\n"
+                    "propagated between voxels joined by surface-free segments: the same signs, faster)");
   tool.app.add_flag("--normalise", normalise, "Divide distances by the learning box half-size (recorded in metadata)");
   tool.app.add_flag("--border-outside", border_outside, "Mask input: count the space beyond the grid as outside");
   tool.app.add_option("--dataset", dataset, "HDF5 dataset name")->capture_default_str();
@@ -61,6 +64,7 @@ int main(int argc, char** argv) {
       p.sign = unsigned_field ? reg::SignMethod::None : reg::parse_sign_method(sign);
       if (p.sign == reg::SignMethod::None && !unsigned_field) reg::fail("use --unsigned for an unsigned field");
       p.winding_threshold = threshold;
+      p.winding_everywhere = winding_everywhere;
       tool.note(std::to_string(mesh.faces.size()) + " triangles on " + g.describe());
       reg::MeshSdfResult r = reg::MeshDistanceField(p).run(mesh, g, tool.progress());
       if (!unsigned_field && !r.report.details["closed_cycle"].get<bool>())
@@ -76,8 +80,8 @@ int main(int argc, char** argv) {
       figures = r.report.to_json();
     } else if (kind == reg::DataKind::Image) {
       if (grid.explicit_grid(tool.app)) reg::fail("--grid/--margin/--with/--no-cubic apply to mesh inputs only");
-      if (unsigned_field || normalise || tool.app.count("--sign"))
-        reg::fail("--unsigned, --normalise and --sign apply to mesh inputs only");
+      if (unsigned_field || normalise || tool.app.count("--sign") || winding_everywhere)
+        reg::fail("--unsigned, --normalise, --sign and --winding-everywhere apply to mesh inputs only");
       reg::Mask mask;
       if (reg::is_hdf5_path(input)) {
         const reg::ImageF img = reg::read_image_h5(input);

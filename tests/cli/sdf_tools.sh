@@ -18,6 +18,9 @@ head -10 oct.obj > open.obj
 [[ -s sdf.nii.gz && -s sdf.json ]] || fail "reg-sdf wrote no image or sidecar"
 grep -q '"normalised": false' sdf.json || fail "sidecar lacks normalisation"
 grep -q '"closed_cycle": true' sdf.json.report || fail "report lacks closed_cycle"
+"$bin/reg-sdf" oct.obj -o we_a.nii --grid 20 --quiet
+"$bin/reg-sdf" oct.obj -o we_b.nii --grid 20 --winding-everywhere --quiet
+cmp -s we_a.nii we_b.nii || fail "--winding-everywhere changed the field (the propagated signs must be w's)"
 "$bin/reg-sdf" oct.obj -o sdf.h5 --grid 16 --normalise --sign parity --quiet
 [[ -s sdf.h5 ]] || fail "no HDF5 output"
 "$bin/reg-sdf" open.obj -o open.nii.gz --unsigned --grid 16 --quiet
