@@ -110,6 +110,13 @@ int main(int argc, char** argv) {
   app.add_option("--warp-cranial", w.cranial_fraction, "Cranial shift / amplitude")->capture_default_str();
   app.add_option("--warp-bumps", w.random_bumps, "Random local bumps")->capture_default_str();
   app.add_option("--warp-seed", w.seed, "Seed of the random bumps")->capture_default_str();
+  std::string render = "resample";
+  app.add_option("--render", render,
+                 "How warped.nii.gz is made: resample (the prone image pulled back by cubic B-spline, same noise) or "
+                 "analytic (rendered from the analytic anatomy at the warped positions, per partial-volume sub-sample, "
+                 "with its own noise realisation: no interpolation inverse crime for registration tests)")
+      ->check(CLI::IsMember({"resample", "analytic"}))
+      ->capture_default_str();
 
   return tool.run(argc, argv, [&] {
     if (!voxel.empty()) p.voxel_size_mm = vec3(voxel);
@@ -153,7 +160,9 @@ int main(int argc, char** argv) {
     nlohmann::json figures = {{"phantom", ph.summary}, {"seconds", ph.report.seconds}};
     if (known_warp) {
       reg::SubProgress wp(tool.progress(), 0.65, 0.95);
-      const reg::WarpedPhantom warped = reg::apply_known_warp(ph, warp, wp);
+      reg::WarpRenderOptions ro;
+      ro.render = reg::parse_warp_render(render);
+      const reg::WarpedPhantom warped = reg::apply_known_warp(ph, warp, wp, ro);
       reg::write_image(stage.path("warped.nii.gz"), warped.image, voxel_type);
       reg::write_labels(stage.path("warped_labels.nii.gz"), warped.labels);
       reg::write_triangle_mesh(stage.path("warped_skin.ply"), warped.skin, ply);
@@ -161,7 +170,7 @@ int main(int argc, char** argv) {
       reg::write_landmarks(stage.path("warped_landmarks.csv"), warped.landmarks);
       reg::write_field(stage.path("u_true.nii.gz"), warped.u_true);
       reg::write_field(stage.path("u_true_inverse.nii.gz"), warped.u_true_inverse);
-      doc["known_warp"] = {{"params", w.to_json()}, {"report", warped.report.to_json()}};
+      doc["known_warp"] = {{"params", w.to_json()}, {"render", render}, {"report", warped.report.to_json()}};
       figures["known_warp"] = warped.report.details;
       tool.note("known warp: " + std::to_string(warp.steps().size()) + " steps, max |u| " +
                 std::to_string(warped.max_displacement_mm) + " mm, min det J " +

@@ -2,9 +2,17 @@
 // tool's displacement field against it (so regfem, elastix and plastimatch are scored alike).
 //
 //   bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N] [--noise SIGMA]
+//                         [--render analytic|resample]
 //       writes DIR/fixed.nii.gz (the phantom under a known prone→supine-like warp),
-//       DIR/moving.nii.gz (the prone phantom; non-monotonically remapped with --multimodal),
+//       DIR/moving.nii.gz (the prone phantom; with --multimodal in a second, non-monotonic
+//       contrast g(v) = (v − 450)²/200 of the T2-like signal v),
 //       --noise sets the phantom's Rician noise sigma (default 10; 0: noise-free);
+//       --render analytic (the default): both images rendered from the analytic anatomy, like
+//       two acquisitions: the fixed one sampled at φ⁻¹ per partial-volume sub-sample with its own
+//       noise realisation; the multimodal moving one with g applied per sub-sample before the
+//       partial-volume average and before its own noise. --render resample: the session-3 pair
+//       (fixed = the noisy prone image resampled by cubic B-spline; multimodal moving = g of
+//       the noisy, partial-volume averaged prone image);
 //       DIR/u_true.nii.gz (F(x) = M(x + u_true(x)), mm RAS+), DIR/breast.nii.gz (the
 //       evaluation mask: breast tissue of the fixed image) and DIR/body.nii.gz.
 //   bench-ffd evaluate DIR FIELD [--lps]
@@ -25,9 +33,10 @@
 
 namespace {
 
-float remap(float v) { return static_cast<float>((v - 450.0) * (v - 450.0) / 200.0); }  // non-monotonic
+double remap(double v) { return (v - 450.0) * (v - 450.0) / 200.0; }  // non-monotonic second contrast
 
-int prepare(const std::string& dir, double voxel, double amplitude, bool multimodal, int seed, double noise) {
+int prepare(const std::string& dir, double voxel, double amplitude, bool multimodal, int seed, double noise,
+            reg::WarpRender render) {
   reg::BreastPhantomParams pp;
   pp.voxel_size_mm = {voxel, voxel, 2.5};
   pp.seed = static_cast<std::uint64_t>(seed);
@@ -37,10 +46,18 @@ int prepare(const std::string& dir, double voxel, double amplitude, bool multimo
   wp.amplitude_mm = amplitude;
   const reg::BreastPhantomModel model(ph.params);
   const reg::KnownWarp warp = reg::KnownWarp::for_phantom(model, wp);
-  const reg::WarpedPhantom w = reg::apply_known_warp(ph, warp, reg::null_progress());
+  reg::WarpRenderOptions ro;
+  ro.render = render;
+  const reg::WarpedPhantom w = reg::apply_known_warp(ph, warp, reg::null_progress(), ro);
   reg::ImageF moving = ph.image;
-  if (multimodal)
-    for (float& v : moving.voxels) v = remap(v);
+  if (multimodal && render == reg::WarpRender::Resample) {
+    for (float& v : moving.voxels) v = static_cast<float>(remap(v));
+  } else if (multimodal) {
+    reg::PhantomRenderOptions mo;
+    mo.contrast = remap;
+    mo.noise_stream = 2;   // the fixed image has stream 1, the mono-modal moving image 0
+    moving = reg::render_phantom_image(model, ph.image.geometry, mo, reg::null_progress());
+  }
   reg::Mask breast(w.labels.geometry, 0), body(w.labels.geometry, 0);
   for (std::size_t i = 0; i < breast.voxels.size(); ++i) {
     const short l = w.labels.voxels[i];
@@ -53,9 +70,9 @@ int prepare(const std::string& dir, double voxel, double amplitude, bool multimo
   reg::write_field(dir + "/u_true.nii.gz", w.u_true);
   reg::write_mask(dir + "/breast.nii.gz", breast);
   reg::write_mask(dir + "/body.nii.gz", body);
-  std::printf("%s: %dx%dx%d voxels of %.3fx%.3fx%.3f mm, max |u_true| %.2f mm\n", dir.c_str(), w.image.nx(),
+  std::printf("%s: %dx%dx%d voxels of %.3fx%.3fx%.3f mm, max |u_true| %.2f mm, render %s\n", dir.c_str(), w.image.nx(),
               w.image.ny(), w.image.nz(), w.image.geometry.spacing[0], w.image.geometry.spacing[1],
-              w.image.geometry.spacing[2], w.max_displacement_mm);
+              w.image.geometry.spacing[2], w.max_displacement_mm, reg::warp_render_name(render));
   return 0;
 }
 
@@ -91,6 +108,7 @@ int main(int argc, char** argv) {
       double voxel = 1.368, amplitude = 10;
       bool multimodal = false;
       int seed = 1;
+      reg::WarpRender render = reg::WarpRender::Analytic;
       double noise = reg::BreastPhantomParams{}.noise_sigma;
       for (int i = 3; i < argc; ++i) {
         const std::string a = argv[i];
@@ -99,13 +117,15 @@ int main(int argc, char** argv) {
         else if (a == "--seed" && i + 1 < argc) seed = std::atoi(argv[++i]);
         else if (a == "--noise" && i + 1 < argc) noise = std::atof(argv[++i]);
         else if (a == "--multimodal") multimodal = true;
+        else if (a == "--render" && i + 1 < argc) render = reg::parse_warp_render(argv[++i]);
         else reg::fail("unknown option " + a);
       }
-      return prepare(argv[2], voxel, amplitude, multimodal, seed, noise);
+      return prepare(argv[2], voxel, amplitude, multimodal, seed, noise, render);
     }
     if (argc >= 4 && std::string(argv[1]) == "evaluate")
       return evaluate(argv[2], argv[3], argc > 4 && std::string(argv[4]) == "--lps");
     std::fprintf(stderr, "usage: bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N] [--noise SIGMA]\n"
+                         "                         [--render analytic|resample]\n"
                          "       bench-ffd evaluate DIR FIELD [--lps]\n");
     return 2;
   } catch (const std::exception& e) {

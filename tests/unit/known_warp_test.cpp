@@ -281,3 +281,129 @@ TEST(KnownWarp, ExtremesGiveClearErrors) {
   bump.radii = Eigen::Vector3d(10, 0, 10);
   EXPECT_THROW(KnownWarp({bump}), Error);
 }
+
+// The analytic render (WarpRender::Analytic: the deformed anatomy rendered at φ⁻¹ per
+// partial-volume sub-sample) agrees with the cubic resampling of the prone image up to
+// interpolation, and its labels with the nearest-neighbour pulled-back labels except at
+// boundaries; the ground truth does not depend on the render.
+TEST(KnownWarp, AnalyticRenderAgreesWithTheResampledImage) {
+  BreastPhantomParams p = small_params();
+  p.noise_sigma = 0;
+  p.voxel_size_mm = {2, 2, 2};   // 8 sub-samples per voxel: quick under the sanitizers
+  const BreastPhantom ph = generate_breast_phantom(p, null_progress());
+  const KnownWarp warp = make_warp();
+  const WarpedPhantom rs = apply_known_warp(ph, warp, null_progress());
+  WarpRenderOptions ro;
+  ro.render = WarpRender::Analytic;
+  const WarpedPhantom an = apply_known_warp(ph, warp, null_progress(), ro);
+  EXPECT_EQ(an.report.details["render"], "analytic");
+  EXPECT_EQ(rs.report.details["render"], "resample");
+  ASSERT_EQ(an.u_true.voxels.size(), rs.u_true.voxels.size());
+  EXPECT_TRUE(an.u_true.voxels == rs.u_true.voxels);
+  EXPECT_EQ(an.min_det_jacobian, rs.min_det_jacobian);
+  const Geometry& g = ph.image.geometry;
+  double diff = 0, moved = 0;
+  std::size_t n = 0, mismatch = 0, interior_mismatch = 0, body = 0;
+  for (int k = 0; k < g.size[2]; ++k)
+    for (int j = 0; j < g.size[1]; ++j)
+      for (int i = 0; i < g.size[0]; ++i) {
+        const short la = an.labels.at(i, j, k), lr = rs.labels.at(i, j, k);
+        if (la != pl::kBackground) {
+          ++n;
+          diff += std::abs(an.image.at(i, j, k) - rs.image.at(i, j, k));
+          moved += std::abs(an.image.at(i, j, k) - ph.image.at(i, j, k));
+        }
+        body += la != pl::kBackground || lr != pl::kBackground;
+        if (la == lr) continue;
+        ++mismatch;
+        // A mismatch must be at a boundary: the analytic label occurs within two voxels (nearest
+        // neighbour is off by up to half a prone voxel, stretched by the warp; thin skin).
+        bool near = false;
+        for (int c = -2; c <= 2 && !near; ++c)
+          for (int b = -2; b <= 2 && !near; ++b)
+            for (int a = -2; a <= 2 && !near; ++a) {
+              const int x = i + a, y = j + b, z = k + c;
+              if (x < 0 || y < 0 || z < 0 || x >= g.size[0] || y >= g.size[1] || z >= g.size[2]) continue;
+              near = rs.labels.at(x, y, z) == la;
+            }
+        interior_mismatch += !near;
+      }
+  ASSERT_GT(n, 10000u);
+  diff /= n;
+  moved /= n;
+  std::printf("analytic vs resampled (noise 0): mean |difference| %.2f inside the body (vs the unwarped prone %.2f); "
+              "labels differ at %zu of %zu body voxels, %zu not at a boundary\n",
+              diff, moved, mismatch, body, interior_mismatch);
+  EXPECT_LT(diff, 0.02 * p.intensities.fat);   // interpolation of partial-volume edges only
+  EXPECT_GT(moved, 3 * diff);                  // the deformation is not trivial
+  EXPECT_LT(static_cast<double>(mismatch) / body, 0.02);
+  EXPECT_EQ(interior_mismatch, 0u);
+}
+
+// Zero warp: the analytic render is the prone phantom itself (same sub-samples) when noise-free,
+// while with noise it is another acquisition: independent noise of the same sigma (the resampled
+// image repeats the prone image's noise, the inverse crime of the old protocol).
+TEST(KnownWarp, AnalyticRenderOfTheIdentityIsAnotherAcquisition) {
+  KnownWarpParams wp;
+  wp.amplitude_mm = 0;
+  BreastPhantomParams p = small_params();
+  p.voxel_size_mm = {3, 3, 3};
+  const KnownWarp id = KnownWarp::for_phantom(BreastPhantomModel(p), wp);
+  // Noise-free: the same sub-samples of the same anatomy, bit for bit.
+  {
+    const KnownWarpInverse inverse(id);
+    PhantomRenderOptions pulled;
+    pulled.pull_back = &inverse;
+    const BreastPhantomModel model(p);
+    const Geometry g = phantom_geometry(p);
+    EXPECT_TRUE(render_phantom_image(model, g, pulled, null_progress()).voxels ==
+                render_phantom_image(model, g, PhantomRenderOptions{}, null_progress()).voxels);
+  }
+  const double sigma = 8;
+  p.noise_sigma = sigma;
+  const BreastPhantom ph = generate_breast_phantom(p, null_progress());
+  WarpRenderOptions ro;
+  ro.render = WarpRender::Analytic;
+  const WarpedPhantom an = apply_known_warp(ph, id, null_progress(), ro);
+  const WarpedPhantom rs = apply_known_warp(ph, id, null_progress());
+  EXPECT_TRUE(an.labels.voxels == ph.labels.voxels);
+  double ss = 0, sr = 0;
+  std::size_t n = 0;
+  for (std::size_t v = 0; v < ph.image.voxels.size(); ++v) {
+    if (ph.labels.voxels[v] != pl::kFat) continue;   // bright: Rician ≈ Gaussian
+    ss += std::pow(an.image.voxels[v] - ph.image.voxels[v], 2);
+    sr += std::pow(rs.image.voxels[v] - ph.image.voxels[v], 2);
+    ++n;
+  }
+  const double sd = std::sqrt(ss / n), sd_resampled = std::sqrt(sr / n);
+  std::printf("identity warp, noise %.0f: sd of (render - prone) %.2f analytic, %.4f resampled\n", sigma, sd,
+              sd_resampled);
+  EXPECT_NEAR(sd, sigma * std::sqrt(2.0), 0.15 * sigma * std::sqrt(2.0));   // two independent realisations
+  EXPECT_LT(sd_resampled, 0.01 * sigma);                                    // the same realisation
+}
+
+// A second contrast is applied per sub-sample before the partial-volume average: for a convex
+// remap g, mean(g(v)) ≥ g(mean(v)) (Jensen), with equality inside a tissue and a clear excess at
+// partial-volume edges — the dark rim of remapping a rendered image is absent.
+TEST(KnownWarp, SecondContrastIsAveragedAfterTheRemap) {
+  BreastPhantomParams p = small_params();
+  p.noise_sigma = 0;
+  p.voxel_size_mm = {3, 3, 3};
+  const BreastPhantomModel model(p);
+  const Geometry g = phantom_geometry(p);
+  auto remap = [](double v) { return (v - 450.0) * (v - 450.0) / 200.0; };
+  PhantomRenderOptions t2;
+  const ImageF plain = render_phantom_image(model, g, t2, null_progress());
+  PhantomRenderOptions second;
+  second.contrast = remap;
+  const ImageF other = render_phantom_image(model, g, second, null_progress());
+  double worst = 0, excess = 0;
+  for (std::size_t v = 0; v < plain.voxels.size(); ++v) {
+    const double d = other.voxels[v] - remap(plain.voxels[v]);
+    worst = std::min(worst, d / std::max(1.0, remap(plain.voxels[v])));
+    excess = std::max(excess, d);
+  }
+  std::printf("second contrast: min relative (mean g - g(mean)) %.2e, max excess %.1f\n", worst, excess);
+  EXPECT_GT(worst, -1e-5);   // float rounding only
+  EXPECT_GT(excess, 100);    // edges between tissues of different T2 signal
+}

@@ -412,6 +412,48 @@ TriangleMesh skin_surface_mesh(const BreastPhantomModel& model, const Eigen::Vec
   return mesh;
 }
 
+ImageF render_phantom_image(const BreastPhantomModel& model, const Geometry& g, const PhantomRenderOptions& options,
+                            Progress& progress) {
+  const BreastPhantomParams& p = model.params();
+  ImageF image(g, 0.f);
+  // Partial volume: sub-samples about 1 mm apart along each axis.
+  int sub[3] = {1, 1, 1};
+  if (p.partial_volume)
+    for (int d = 0; d < 3; ++d) sub[d] = std::max(1, static_cast<int>(std::lround(g.spacing[d] / 1.0)));
+  std::uint64_t noise_seed = splitmix64(p.seed ^ 0x6E6F697365ull);
+  if (options.noise_stream != 0) noise_seed = splitmix64(noise_seed ^ splitmix64(options.noise_stream * 0x9E3779B97F4A7C15ull));
+  const Transform* pull = options.pull_back;
+  const auto& contrast = options.contrast;
+
+  for (int k = 0; k < g.size[2]; ++k) {
+    progress.update(static_cast<double>(k) / g.size[2], "voxels");
+#pragma omp parallel for schedule(dynamic, 4)
+    for (int j = 0; j < g.size[1]; ++j)
+      for (int i = 0; i < g.size[0]; ++i) {
+        const Eigen::Vector3d x = g.voxel_world(i, j, k);
+        double sum = 0;
+        for (int a = 0; a < sub[0]; ++a)
+          for (int b = 0; b < sub[1]; ++b)
+            for (int c = 0; c < sub[2]; ++c) {
+              const Eigen::Vector3d off((a + 0.5) / sub[0] - 0.5, (b + 0.5) / sub[1] - 0.5, (c + 0.5) / sub[2] - 0.5);
+              Eigen::Vector3d s = x + off.cwiseProduct(g.spacing);
+              if (pull) s = pull->apply(s);
+              const double v = model.clean_intensity_at(s);
+              sum += contrast ? contrast(v) : v;
+            }
+        double v = sum / (sub[0] * sub[1] * sub[2]) * model.bias_at(x);
+        if (p.noise_sigma > 0) {
+          double n1, n2;
+          hashed_normals(noise_seed, g.linear_index(i, j, k), n1, n2);
+          v = std::hypot(v + p.noise_sigma * n1, p.noise_sigma * n2);   // Rician magnitude
+        }
+        image.at(i, j, k) = static_cast<float>(v);
+      }
+  }
+  progress.update(1.0, "voxels");
+  return image;
+}
+
 BreastPhantom generate_breast_phantom(const BreastPhantomParams& params, Progress& progress) {
   using namespace phantom_label;
   Timer timer;
@@ -428,38 +470,16 @@ BreastPhantom generate_breast_phantom(const BreastPhantomParams& params, Progres
 
   BreastPhantom out;
   out.params = p;
-  out.image = ImageF(g, 0.f);
   out.labels = LabelImage(g, kBackground);
 
-  // Partial volume: sub-samples about 1 mm apart along each axis.
-  int sub[3] = {1, 1, 1};
-  if (p.partial_volume)
-    for (int d = 0; d < 3; ++d) sub[d] = std::max(1, static_cast<int>(std::lround(g.spacing[d] / 1.0)));
-  const std::uint64_t noise_seed = splitmix64(p.seed ^ 0x6E6F697365ull);
-
-  for (int k = 0; k < g.size[2]; ++k) {
-    progress.update(0.8 * k / g.size[2], "voxels");
-#pragma omp parallel for schedule(dynamic, 4)
-    for (int j = 0; j < g.size[1]; ++j)
-      for (int i = 0; i < g.size[0]; ++i) {
-        const Eigen::Vector3d x = g.voxel_world(i, j, k);
-        out.labels.at(i, j, k) = model.label_at(x);
-        double sum = 0;
-        for (int a = 0; a < sub[0]; ++a)
-          for (int b = 0; b < sub[1]; ++b)
-            for (int c = 0; c < sub[2]; ++c) {
-              const Eigen::Vector3d off((a + 0.5) / sub[0] - 0.5, (b + 0.5) / sub[1] - 0.5, (c + 0.5) / sub[2] - 0.5);
-              sum += model.clean_intensity_at(x + off.cwiseProduct(g.spacing));
-            }
-        double v = sum / (sub[0] * sub[1] * sub[2]) * model.bias_at(x);
-        if (p.noise_sigma > 0) {
-          double n1, n2;
-          hashed_normals(noise_seed, g.linear_index(i, j, k), n1, n2);
-          v = std::hypot(v + p.noise_sigma * n1, p.noise_sigma * n2);   // Rician magnitude
-        }
-        out.image.at(i, j, k) = static_cast<float>(v);
-      }
+  {
+    SubProgress voxels(progress, 0, 0.8);
+    out.image = render_phantom_image(model, g, PhantomRenderOptions{}, voxels);
   }
+#pragma omp parallel for schedule(static)
+  for (int k = 0; k < g.size[2]; ++k)
+    for (int j = 0; j < g.size[1]; ++j)
+      for (int i = 0; i < g.size[0]; ++i) out.labels.at(i, j, k) = model.label_at(g.voxel_world(i, j, k));
 
   // Skin: the body clipped to the box of voxel centres (closed; see skin_surface_mesh).
   progress.update(0.8, "skin mesh");

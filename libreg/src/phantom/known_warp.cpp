@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include "reg/core/error.hpp"
 #include "reg/core/random.hpp"
@@ -235,22 +236,44 @@ nlohmann::json KnownWarp::to_json() const {
           {"steps", steps}, {"guaranteed_min_det", guaranteed_min_det()}, {"inverse_tolerance_mm", tolerance_mm}};
 }
 
-WarpedPhantom apply_known_warp(const BreastPhantom& phantom, const KnownWarp& warp, Progress& progress) {
+const char* warp_render_name(WarpRender r) { return r == WarpRender::Analytic ? "analytic" : "resample"; }
+
+WarpRender parse_warp_render(const std::string& s) {
+  if (s == "analytic") return WarpRender::Analytic;
+  if (s == "resample") return WarpRender::Resample;
+  fail("known warp: unknown render '" + s + "' (expected analytic or resample)");
+}
+
+WarpedPhantom apply_known_warp(const BreastPhantom& phantom, const KnownWarp& warp, Progress& progress,
+                               const WarpRenderOptions& render) {
   Timer timer;
   const Geometry& g = phantom.image.geometry;
   require_congruent(g, "phantom image", phantom.labels.geometry, "phantom labels");
+  const bool analytic = render.render == WarpRender::Analytic;
   WarpedPhantom out;
   out.image = ImageF(g, 0.f);
   out.labels = LabelImage(g, phantom_label::kBackground);
   out.u_true = DisplacementField(g, Eigen::Vector3f::Zero());
   out.u_true_inverse = DisplacementField(g, Eigen::Vector3f::Zero());
-  progress.update(0, "prefilter");
-  const CubicBSplineInterpolator cubic(phantom.image);
+  std::optional<BreastPhantomModel> model;
+  if (analytic) {
+    model.emplace(phantom.params);
+    SubProgress rp(progress, 0, 0.6);
+    const KnownWarpInverse inverse(warp);
+    PhantomRenderOptions ro;
+    ro.pull_back = &inverse;
+    ro.noise_stream = render.noise_stream;
+    out.image = render_phantom_image(*model, g, ro, rp);
+  }
+  SubProgress fp(progress, analytic ? 0.6 : 0, 1);
+  fp.update(0, "prefilter");
+  std::optional<CubicBSplineInterpolator> cubic;
+  if (!analytic) cubic.emplace(phantom.image);
   const OutsidePolicy outside{Outside::Value, phantom.params.intensities.background};
   double max_res = 0, min_det = std::numeric_limits<double>::infinity(), max_disp = 0;
   double min_det_body = std::numeric_limits<double>::infinity(), max_disp_body = 0;
   for (int k = 0; k < g.size[2]; ++k) {
-    progress.update(0.05 + 0.9 * k / g.size[2], "warping");
+    fp.update(0.05 + 0.9 * k / g.size[2], "warping");
     double slab_res = 0, slab_det = std::numeric_limits<double>::infinity(), slab_disp = 0;
     double slab_det_body = std::numeric_limits<double>::infinity(), slab_disp_body = 0;
 #pragma omp parallel for schedule(dynamic, 4) reduction(max : slab_res, slab_disp, slab_disp_body) \
@@ -262,8 +285,12 @@ WarpedPhantom apply_known_warp(const BreastPhantom& phantom, const KnownWarp& wa
         const Eigen::Vector3d x = warp.inverse(y, &res);
         slab_res = std::max(slab_res, res);
         out.u_true.at(i, j, k) = (x - y).cast<float>();
-        out.image.at(i, j, k) = static_cast<float>(cubic(x, outside));
-        out.labels.at(i, j, k) = sample_nearest(phantom.labels, x, phantom_label::kBackground);
+        if (analytic) {
+          out.labels.at(i, j, k) = model->label_at(x);
+        } else {
+          out.image.at(i, j, k) = static_cast<float>((*cubic)(x, outside));
+          out.labels.at(i, j, k) = sample_nearest(phantom.labels, x, phantom_label::kBackground);
+        }
         // Forward field and analytic det J on the prone grid (y read as a prone point).
         const Eigen::Vector3d d = warp.apply(y) - y;
         out.u_true_inverse.at(i, j, k) = d.cast<float>();
@@ -303,6 +330,8 @@ WarpedPhantom apply_known_warp(const BreastPhantom& phantom, const KnownWarp& wa
                         {"max_inverse_residual_mm", max_res}, {"max_displacement_mm", max_disp},
                         {"min_det_jacobian_body", min_det_body}, {"max_displacement_body_mm", max_disp_body},
                         {"warp", warp.to_json()},
+                        {"render", warp_render_name(render.render)},
+                        {"noise_stream", analytic ? render.noise_stream : 0},
                         {"convention",
                          "u_true: fixed = deformed, moving = prone, deformed(y) = prone(y + u_true(y)); "
                          "u_true_inverse: fixed = prone, moving = deformed"}};

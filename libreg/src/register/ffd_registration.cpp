@@ -475,7 +475,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     detail::require_overlap(m0, ns, "ffd");
 
     const detail::CgParams cg =
-        detail::level_cg(F, p.max_iterations * (1 << (levels - 1 - l)), p.max_step_voxels, 0.01, p.tolerance, 3);
+        detail::level_cg(F, p.max_iterations * (1 << (levels - 1 - l)), p.max_step_voxels, 0.01,
+                         l == levels - 1 && p.finest_tolerance >= 0 ? p.finest_tolerance : p.tolerance, 3);
     const double level_work = static_cast<double>(F.voxels.size()) * (1 << (levels - 1 - l));
     const std::string stage = "level " + std::to_string(l + 1) + "/" + std::to_string(levels);
     progress.update(work_done / work_total, stage);
@@ -547,6 +548,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"linear_elastic", p.linear_elastic},
                  {"log_jacobian", p.log_jacobian},
                  {"max_iterations", p.max_iterations},
+                 {"tolerance", p.tolerance},
+                 {"finest_tolerance", p.finest_tolerance >= 0 ? p.finest_tolerance : p.tolerance},
                  {"sampling", p.sampling},
                  {"max_samples", p.max_samples},
                  {"jacobian_min", jmin},

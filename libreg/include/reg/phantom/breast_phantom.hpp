@@ -31,6 +31,7 @@
 // each voxel) times an optional smooth bias field, with Rician noise of `noise_sigma`.
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -41,6 +42,7 @@
 #include "reg/image/image.hpp"
 #include "reg/mesh/point_set.hpp"
 #include "reg/mesh/triangle_mesh.hpp"
+#include "reg/transform/transform.hpp"
 
 namespace reg {
 
@@ -166,6 +168,31 @@ struct BreastPhantom {
   nlohmann::json summary;         // label volumes (mm³), geometry, mesh sizes
   Report report;
 };
+
+// How an MR image of the analytic anatomy is rendered on a grid (render_phantom_image).
+// The defaults give generate_breast_phantom's prone image. Each voxel is the mean, over its
+// partial-volume sub-samples s (about 1 mm apart; one at the centre without partial volume),
+// of contrast(clean_intensity_at(pull_back(s))), times the bias field at the voxel centre (the
+// scanner's frame: the coil does not move with the tissue), with Rician noise of noise_sigma.
+struct PhantomRenderOptions {
+  // Where the anatomy is sampled: pull_back(s) for a sub-sample s of the rendered grid (mm RAS+
+  // → prone mm RAS+), e.g. the inverse of a known warp, so the image shows the deformed
+  // anatomy without resampling an image (no interpolation). Null: the prone anatomy itself.
+  // The transform must outlive the call.
+  const Transform* pull_back = nullptr;
+  // A second contrast: a map of the noise- and bias-free tissue signal (T2-like units), applied
+  // to every sub-sample BEFORE the partial-volume average, as a real voxel averages its tissues'
+  // signals in that contrast. Empty: the T2-like signal itself.
+  std::function<double(double)> contrast;
+  // Noise realisation: 0 is the phantom's own (that of generate_breast_phantom's image); any
+  // other value an independent one (another acquisition).
+  std::uint64_t noise_stream = 0;
+};
+
+// Renders the phantom's image on grid `g` (any grid; OpenMP, deterministic for any thread
+// count). Labels are not rendered: use model.label_at(pull_back(voxel centre)).
+ImageF render_phantom_image(const BreastPhantomModel& model, const Geometry& g, const PhantomRenderOptions& options,
+                            Progress& progress);
 
 // Generates the phantom. Deterministic for a given parameter set (also across thread counts).
 BreastPhantom generate_breast_phantom(const BreastPhantomParams& params, Progress& progress);

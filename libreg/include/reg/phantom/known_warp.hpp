@@ -31,6 +31,7 @@
 #include <Eigen/LU>
 #include <cstdint>
 #include <nlohmann/json.hpp>
+#include <string>
 #include <vector>
 
 #include "reg/core/progress.hpp"
@@ -109,6 +110,27 @@ class KnownWarpInverse final : public Transform {
   const KnownWarp& warp_;
 };
 
+// How the deformed image is made.
+//  * Resample (the default, what earlier sessions used): the prone image — noise, partial
+//    volume and all — pulled back by cubic B-spline interpolation, prone(φ⁻¹(y)); labels by
+//    nearest neighbour. Quick, but for registration tests an "inverse crime": the fixed image is
+//    the moving image resampled by the interpolator a registration uses, with the same noise
+//    realisation, so the true field is an exact optimum of a mono-modal metric.
+//  * Analytic: the deformed image rendered from the analytic anatomy, like another
+//    acquisition: every partial-volume sub-sample y of a voxel is sampled at φ⁻¹(y)
+//    (render_phantom_image with pull_back = φ⁻¹), the bias at the voxel centre, and its own
+//    Rician noise realisation (`noise_stream`); labels are the anatomy's at φ⁻¹(voxel centre).
+//    The deformed image and the prone image then differ by the deformation, the partial-volume
+//    sampling and independent noise only, as a real pair would.
+enum class WarpRender { Resample, Analytic };
+const char* warp_render_name(WarpRender r);           // "resample", "analytic"
+WarpRender parse_warp_render(const std::string& s);   // throws reg::Error for anything else
+
+struct WarpRenderOptions {
+  WarpRender render = WarpRender::Resample;
+  std::uint64_t noise_stream = 1;   // Analytic: the deformed image's noise (0 would reuse the prone image's)
+};
+
 // The phantom after the known warp, and the exact ground truth.
 // Registration convention (F(x) ≈ M(x + u(x))):
 //  * u_true, on the deformed image's grid: fixed = deformed image, moving = prone image,
@@ -117,8 +139,8 @@ class KnownWarpInverse final : public Transform {
 //    u_true_inverse(x) = φ(x) − x, so prone(x) = deformed(x + u_true_inverse(x)).
 // The deformed image shares the prone image's grid.
 struct WarpedPhantom {
-  ImageF image;                       // prone image pulled back: prone(φ⁻¹(y)), cubic B-spline
-  LabelImage labels;                  // labels pulled back, nearest neighbour
+  ImageF image;                       // Resample: prone(φ⁻¹(y)), cubic B-spline; Analytic: rendered at φ⁻¹
+  LabelImage labels;                  // Resample: prone labels at φ⁻¹(y), nearest neighbour; Analytic: exact
   TriangleMesh skin, chest_wall;      // vertices pushed forward by φ
   PointSet landmarks;                 // pushed forward by φ
   DisplacementField u_true;           // φ⁻¹ − id on the deformed grid (fixed = deformed)
@@ -132,6 +154,7 @@ struct WarpedPhantom {
   Report report;
 };
 
-WarpedPhantom apply_known_warp(const BreastPhantom& phantom, const KnownWarp& warp, Progress& progress);
+WarpedPhantom apply_known_warp(const BreastPhantom& phantom, const KnownWarp& warp, Progress& progress,
+                               const WarpRenderOptions& render = {});
 
 }  // namespace reg
