@@ -5,6 +5,11 @@
 # known field; time (wall clock and CPU = user + sys, whole process incl. I/O) and field RMSE
 # inside the breast, medians over REPEATS runs (PEER_REPEATS for the secondary peer rows).
 # regfem-linear is reg-ffd with --interpolation linear (the default before cubic sampling).
+# The pairs (bench-ffd prepare --render analytic, the default): fixed and moving rendered from the
+# phantom's analytic anatomy like two acquisitions (own noise each; the multi-modal moving image
+# in a second contrast applied per partial-volume sub-sample). Secondary rows mono-resample /
+# multi-resample: the session-3 pair (--render resample: fixed = the noisy prone image resampled
+# by cubic B-spline, an inverse crime; multi = the remap of the rendered noisy image), regfem only.
 # Then a speed-accuracy sweep of reg-ffd (spacing x levels x iterations x bins, both pairs).
 #
 #   tests/bench/ffd.sh [BUILD_DIR] [OUT_DIR]
@@ -106,11 +111,13 @@ table="$out/ffd-bench.md"
   echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 } > "$table"
 
-for pair in mono multi; do
+for pair in mono multi mono-resample multi-resample; do
   [ "${SWEEP_ONLY:-0}" = 1 ] && break
   d="$out/$pair"; mkdir -p "$d"
-  [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" $([ $pair = multi ] && echo --multimodal)
+  render=analytic; case $pair in *-resample) render=resample ;; esac
+  [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --render $render $(case $pair in multi*) echo --multimodal ;; esac)
   tools="regfem regfem-linear elastix elastix-nmi plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
+  case $pair in *-resample) tools="regfem" ;; esac
   for tool in $tools; do
     : > "$d/$tool.times"; : > "$d/$tool.cpu"
     n=$repeats; case $tool in elastix-nmi|plastimatch*) n=$peer_repeats ;; esac
@@ -147,6 +154,17 @@ for pair in mono multi; do
   done
 done
 echo "load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$table"
+# The issue's figures: multi / mono RMSE, and elastix / regfem time (medians).
+if [ "${SWEEP_ONLY:-0}" != 1 ]; then
+  col() { awk -F'|' -v p="$1" -v t="$2" -v c="$3" '{gsub(/ /,"",$2); gsub(/ /,"",$3)} $2==p && $3==t {gsub(/ /,"",$c); print $c}' "$table"; }
+  for p in mono multi; do
+    echo "$p: CPU elastix/regfem $(echo "$(col $p elastix 6) / $(col $p regfem 6)" | bc -l | cut -c1-4)x," \
+      "wall $(echo "$(col $p elastix 5) / $(col $p regfem 5)" | bc -l | cut -c1-4)x," \
+      "RMSE regfem/elastix $(echo "$(col $p regfem 7) / $(col $p elastix 7)" | bc -l | cut -c1-4)x" >> "$table"
+  done
+  echo "multi / mono RMSE (regfem): $(echo "$(col multi regfem 7) / $(col mono regfem 7)" | bc -l | cut -c1-4)x" \
+    "(resampled session-3 pair: $(echo "$(col multi-resample regfem 7) / $(col mono-resample regfem 7)" | bc -l | cut -c1-4)x)" >> "$table"
+fi
 cat "$table"
 
 [ "${SWEEP:-1}" = 0 ] && exit 0
@@ -157,7 +175,8 @@ cat "$table"
 configs=()
 if [ "${SWEEP:-1}" = quick ]; then
   configs=("5 3 150 32" "5 3 150 64" "10 2 150 32" "10 2 150 64" "10 3 150 32" "10 3 150 64" "10 3 50 64"
-           "10 3 150 96" "20 3 150 32" "20 3 150 64" "10 3 150 64 linear" "10 3 150 32 linear")
+           "10 3 150 96" "20 3 150 32" "20 3 150 64" "10 3 150 64 linear" "10 3 150 32 linear"
+           "10 3 150 64 cubic 1e-5")
 else
   for spacing in 5 10 20; do for levels in 2 3; do for its in 50 150; do for bins in 32 64; do
     configs+=("$spacing $levels $its $bins")
@@ -165,25 +184,25 @@ else
 fi
 sweep="$out/ffd-sweep.md"
 {
-  echo "| spacing mm | levels | max iterations | bins | interpolation | mono wall s | mono CPU s | mono RMSE mm | multi wall s | multi CPU s | multi RMSE mm | multi / mono |"
-  echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+  echo "| spacing mm | levels | max iterations | bins | interpolation | finest tolerance | mono wall s | mono CPU s | mono RMSE mm | multi wall s | multi CPU s | multi RMSE mm | multi / mono |"
+  echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 } > "$sweep"
 for cfg in "${configs[@]}"; do
-  read -r spacing levels its bins interp <<< "$cfg"; interp="${interp:-cubic}"
+  read -r spacing levels its bins interp ftol <<< "$cfg"; interp="${interp:-cubic}"; ftol="${ftol:-1e-4}"
   row=""
   for pair in mono multi; do
     d="$out/$pair"
     t0=$(now); cpu; c0=$CPU
     "$bin/reg-ffd" --quiet --threads "$threads" --fixed "$d/fixed.nii.gz" --moving "$d/moving.nii.gz" \
       --output-field "$d/sweep_u.nii.gz" --spacing $spacing --levels $levels --max-iterations $its --bins $bins \
-      --interpolation $interp
+      --interpolation $interp --finest-tolerance $ftol
     t=$(echo "$(now) - $t0" | bc -l); cpu; c=$(echo "$CPU - $c0" | bc -l)
     read -r rmse mx p95 jmin folded <<< "$("$bin/bench-ffd" evaluate "$d" "$d/sweep_u.nii.gz")"
     row="$row $(printf "| %.1f | %.1f | %.3f " "$t" "$c" "$rmse")"
     [ $pair = mono ] && mono_rmse=$rmse || multi_rmse=$rmse
   done
-  mark=""; [ $spacing = 10 ] && [ $levels = 3 ] && [ $its = 150 ] && [ $bins = 64 ] && [ $interp = cubic ] && mark=" **(default)**"
-  printf "| %s | %s | %s | %s | %s%s %s| %.2f |\n" $spacing $levels $its $bins $interp "$mark" "$row" "$(echo "$multi_rmse / $mono_rmse" | bc -l)" >> "$sweep"
+  mark=""; [ $spacing = 10 ] && [ $levels = 3 ] && [ $its = 150 ] && [ $bins = 64 ] && [ $interp = cubic ] && [ $ftol = 1e-4 ] && mark=" **(default)**"
+  printf "| %s | %s | %s | %s | %s | %s%s %s| %.2f |\n" $spacing $levels $its $bins $interp $ftol "$mark" "$row" "$(echo "$multi_rmse / $mono_rmse" | bc -l)" >> "$sweep"
 done
 echo "load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$sweep"
 cat "$sweep"

@@ -27,6 +27,13 @@ grep -q '"min_det_jacobian"' "$S/ph.json" || { echo "FAIL: report lacks min_det_
 [ "$(head -1 "$S/ph/landmarks.csv")" = "name,x,y,z" ] || { echo "FAIL: landmarks header"; fail=1; }
 [ "$(grep -c . "$S/ph/landmarks.csv")" -eq 12 ] || { echo "FAIL: landmark count"; fail=1; }
 ls -a "$S/ph" | grep -q '^\.reg-phantom' && { echo "FAIL: staging folder left behind"; fail=1; }
+grep -q '"render": "resample"' "$S/ph/phantom.json" || { echo "FAIL: the default render is not resample"; fail=1; }
+# The analytic render: the same ground truth, another image (own noise, no interpolation).
+"$BIN/reg-phantom" -o "$S/pha" --voxel-size 3 3 3 --mesh-spacing 4 --known-warp --warp-amplitude 10 --quiet \
+  --render analytic || { echo "FAIL: reg-phantom --render analytic"; fail=1; }
+grep -q '"render": "analytic"' "$S/pha/phantom.json" || { echo "FAIL: phantom.json lacks the analytic render"; fail=1; }
+cmp -s "$S/ph/u_true.nii.gz" "$S/pha/u_true.nii.gz" || { echo "FAIL: u_true depends on the render"; fail=1; }
+cmp -s "$S/ph/warped.nii.gz" "$S/pha/warped.nii.gz" && { echo "FAIL: analytic render equals the resampled image"; fail=1; }
 
 # Pictures.
 "$BIN/reg-snapshot" "$S/ph/warped.nii.gz" -o "$S/all.png" --plane all --overlay-labels "$S/ph/warped_labels.nii.gz" \
@@ -48,6 +55,7 @@ check_error 1 "$S/bad3" -- "$BIN/reg-phantom" -o "$S/bad3" --tumour-centre -20 0
 check_error 1 "$S/bad4" -- "$BIN/reg-phantom" -o "$S/bad4" --fibroglandular-fraction 1.5
 check_error 1 "$S/bad5" -- "$BIN/reg-phantom" -o "$S/bad5" --known-warp --warp-amplitude 80
 check_error 2 "$S/bad6" -- "$BIN/reg-phantom" -o "$S/bad6" --no-such-option
+check_error 2 "$S/bad7" -- "$BIN/reg-phantom" -o "$S/bad7" --known-warp --render bicubic
 check_error 1 "$S/x.png" -- "$BIN/reg-snapshot" "$S/missing.nii.gz" -o "$S/x.png"
 check_error 1 "$S/x.png" -- "$BIN/reg-snapshot" "$S/ph/prone.nii.gz" -o "$S/x.png" --plane oblique
 check_error 1 "$S/x.png" -- "$BIN/reg-snapshot" "$S/ph/prone.nii.gz" -o "$S/x.png" --at 0 0 900
