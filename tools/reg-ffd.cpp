@@ -46,7 +46,7 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   tool.app.add_option("--tolerance", p.tolerance, "Relative energy decrease that ends a level")->capture_default_str()->check(CLI::NonNegativeNumber);
-  tool.app.add_option("--finest-tolerance", p.finest_tolerance, "Tolerance of the finest level (default 1e-4; the coarser levels use --tolerance)")->check(CLI::NonNegativeNumber);
+  tool.app.add_option("--finest-tolerance", p.finest_tolerance, "Tolerance of the finest level (default: nmi 1e-4, ssd/ncc --tolerance; the coarser levels use --tolerance)")->check(CLI::NonNegativeNumber);
   tool.app.add_option("--sampling", p.sampling, "Fraction (0,1] of fixed voxels used")->capture_default_str()->check(CLI::Range(1e-6, 1.0));
   tool.app.add_option("--max-samples", p.max_samples, "Cap on fixed samples per level (0: no cap)")->capture_default_str();
   tool.app.add_flag("--no-folding-correction", no_folding, "Report folding but do not correct it");

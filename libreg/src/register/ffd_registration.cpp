@@ -389,6 +389,11 @@ double ffd_bending_weight(const FfdParams& p) {
   return 300;
 }
 
+double ffd_finest_tolerance(const FfdParams& p) {
+  if (p.finest_tolerance >= 0) return p.finest_tolerance;
+  return p.metric == SimilarityMetric::NMI ? 1e-4 : p.tolerance;
+}
+
 FfdRegistration::FfdRegistration(FfdParams params) : params_(std::move(params)) {}
 
 FfdRegistration& FfdRegistration::initial(TransformPtr t) {
@@ -408,6 +413,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   Timer timer;
   FfdParams p = params_;
   p.bending = ffd_bending_weight(params_);
+  p.finest_tolerance = ffd_finest_tolerance(params_);
   require(p.spacing_mm > 0 && std::isfinite(p.spacing_mm), "ffd: --spacing must be positive");
   require(p.max_iterations >= 0, "ffd: max_iterations must be >= 0");
   require(p.bending >= 0 && p.linear_elastic >= 0 && p.log_jacobian >= 0, "ffd: penalty weights must be >= 0");
@@ -476,7 +482,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
 
     const detail::CgParams cg =
         detail::level_cg(F, p.max_iterations * (1 << (levels - 1 - l)), p.max_step_voxels, 0.01,
-                         l == levels - 1 && p.finest_tolerance >= 0 ? p.finest_tolerance : p.tolerance, 3);
+                         l == levels - 1 ? p.finest_tolerance : p.tolerance, 3);
     const double level_work = static_cast<double>(F.voxels.size()) * (1 << (levels - 1 - l));
     const std::string stage = "level " + std::to_string(l + 1) + "/" + std::to_string(levels);
     progress.update(work_done / work_total, stage);
@@ -549,7 +555,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"log_jacobian", p.log_jacobian},
                  {"max_iterations", p.max_iterations},
                  {"tolerance", p.tolerance},
-                 {"finest_tolerance", p.finest_tolerance >= 0 ? p.finest_tolerance : p.tolerance},
+                 {"finest_tolerance", p.finest_tolerance},
                  {"sampling", p.sampling},
                  {"max_samples", p.max_samples},
                  {"jacobian_min", jmin},

@@ -47,11 +47,11 @@ struct FfdParams {
   double log_jacobian = 0;       // log-Jacobian weight
   int max_iterations = 150;      // CG iterations at the finest level; ×2 per coarser level
   double tolerance = 1e-5;       // relative energy decrease below which a level has converged
-  // The finest level's tolerance (< 0: `tolerance`). 1e-4: with independent noise in the two
-  // images (the analytic phantom pair, docs/register.md) the finest level's last iterations fit
-  // noise: 1e-5 there cost 3x the CPU and gave 0.24-0.36 mm instead of 0.18-0.21 mm mono-modal
-  // (multi-modal unchanged, 0.27-0.32 mm) over three phantom seeds.
-  double finest_tolerance = 1e-4;
+  // The finest level's tolerance; < 0: by metric, NMI 1e-4, SSD/NCC `tolerance`. NMI 1e-4: with
+  // independent noise in the two images (the analytic phantom pairs, docs/register.md) the NMI
+  // finest level's last iterations fit noise: 1e-5 there cost ~3x the CPU and gave 0.24-0.36 mm
+  // instead of 0.18-0.21 mm mono-modal (multi-modal unchanged, 0.27-0.32 mm), phantom seeds 1-3.
+  double finest_tolerance = -1;
   double max_step_voxels = 1;    // largest line-search step, in voxels of the level (mm = ×max spacing)
   double sampling = 1;           // fraction (0,1] of mask voxels used (deterministic subsample)
   std::size_t max_samples = 262144;  // per level cap on samples (deterministic subsample); 0 = all
@@ -68,6 +68,8 @@ struct FfdResult {
 
 // The bending weight run() uses: p.bending, or the metric's default when p.bending < 0.
 double ffd_bending_weight(const FfdParams& p);
+// The finest level's tolerance run() uses: p.finest_tolerance, or the metric's default when < 0.
+double ffd_finest_tolerance(const FfdParams& p);
 
 class FfdRegistration {
  public:
