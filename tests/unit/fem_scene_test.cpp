@@ -94,6 +94,22 @@ TEST(FemScene, BadValuesNameTheKey) {
   j["solver"]["intermediate_residual_tolerance"] = -1;
   EXPECT_NE(error_of(j).find("solver.intermediate_residual_tolerance: must be positive"), std::string::npos);
   j = base_scene();
+  j["solver"]["trust_region"] = "always";
+  j["solver"]["pressure_stabilisation"] = 2.5;
+  j["solver"]["trust_region_max_iterations"] = 80;
+  {
+    const Scene sc = parse_scene(j, "/x/scene.json");
+    EXPECT_EQ(sc.solver.trust_region, TrustRegionMode::Always);
+    EXPECT_DOUBLE_EQ(sc.pressure_stabilisation, 2.5);
+    EXPECT_EQ(sc.solver.trust_region_max_iterations, 80);
+  }
+  EXPECT_EQ(parse_scene(base_scene(), "/x/scene.json").solver.trust_region, TrustRegionMode::Auto);
+  j["solver"]["trust_region"] = "sometimes";
+  EXPECT_NE(error_of(j).find("solver.trust_region: unknown mode"), std::string::npos) << error_of(j);
+  j["solver"]["trust_region"] = "never";
+  j["solver"]["pressure_stabilisation"] = -1;
+  EXPECT_NE(error_of(j).find("solver.pressure_stabilisation: must be a number"), std::string::npos) << error_of(j);
+  j = base_scene();
   j["materials"][0]["shear_modulus_pa"] = -1;
   EXPECT_NE(error_of(j).find("materials[0].shear_modulus_pa: must be positive"), std::string::npos);
   j = base_scene();

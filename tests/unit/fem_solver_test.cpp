@@ -38,8 +38,9 @@ Eigen::VectorXd symmetric_product(const SparsePattern& P, const std::vector<doub
   return y;
 }
 
-double tangent_error(ElementType type, const Material& mat, double amplitude) {
+double tangent_error(ElementType type, const Material& mat, double amplitude, double stabilisation = 0.0) {
   FeModel m = model_from_mesh(box_tet_mesh(2, 2, 2, {0, 0, 0}, {10, 8, 12}), type, "box");
+  m.pressure_stabilisation = stabilisation;
   m.materials = {mat};
   m.gravity_m_s2 = {3, -9.81, 2};
   // Two materials so that ANP pressure nodes split at the interface.
@@ -130,6 +131,7 @@ TEST(FemSolver, PatchTestIsExact) {
       for (auto& x : mesh.nodes)
         if ((x.array() > 0.1).all() && (x.array() < 9.9).all()) x += Eigen::Vector3d(U(rng), U(rng), U(rng));
       FeModel m = model_from_mesh(mesh, type, "patch");
+      m.pressure_stabilisation = model == MaterialModel::NeoHookean ? 5.0 : 0.0;  // ANP: stabilised, plain
       Material mat = neo(1000, 50000);
       mat.model = model;
       mat.density_kg_m3 = 0;
@@ -356,3 +358,109 @@ TEST(FemSolver, LooseIntermediateStepsReachTheSameFinalState) {
   EXPECT_LE(b.steps.back().residual, 1e-10 * b.steps.back().residual0 + p.absolute_residual);
   EXPECT_GT(b.steps.front().residual, 1e-10 * b.steps.front().residual0);
 }
+
+// Stabilised nodal pressure (FeModel::pressure_stabilisation β): the element share α = βμ/K of
+// the volumetric energy. Jensen per pressure node (U convex): Σ_e V_e U(J_e) ≥ Σ_p V_p U(J̄_p),
+// so the energy grows with β for an inhomogeneous field, and stays the material's U(J)·V for a
+// homogeneous one (the patch test); a collapsed element inside an undisturbed patch costs
+// α V_e U(J_e) more than without the stabilisation.
+TEST(FemAssembler, PressureStabilisationAddsTheElementVolumetricEnergy) {
+  reg::TetMesh mesh = box_tet_mesh(3, 3, 3, {0, 0, 0}, {9, 9, 9});
+  auto energy = [&](double beta, const Eigen::VectorXd& u) {
+    FeModel m = model_from_mesh(mesh, ElementType::Tet4LockingFree, "box");
+    m.materials = {neo(100, 5000)};
+    m.pressure_stabilisation = beta;
+    Assembler a(m);
+    const Evaluation ev = a.evaluate(u, 0.0, nullptr, nullptr);
+    EXPECT_TRUE(ev.ok);
+    return ev.energy;
+  };
+  Eigen::Matrix3d G;
+  G << -0.1, 0.02, 0.0, 0.01, -0.05, 0.03, 0.0, 0.02, 0.04;
+  Eigen::VectorXd uh(3 * mesh.nodes.size()), ur = Eigen::VectorXd::Zero(3 * mesh.nodes.size());
+  for (std::size_t n = 0; n < mesh.nodes.size(); ++n) uh.segment<3>(3 * n) = G * mesh.nodes[n];
+  // Homogeneous: the same energy whatever β (and the exact one: isochoric + volumetric).
+  const double e0 = energy(0, uh), e5 = energy(5, uh);
+  EXPECT_NEAR(e5, e0, 1e-10 * std::abs(e0));
+  double W;
+  Eigen::Matrix3d P;
+  ASSERT_TRUE(evaluate_material(neo(100, 5000), Eigen::Matrix3d::Identity() + G, W, P, nullptr));
+  EXPECT_NEAR(e0, W * 729.0, 1e-9 * W * 729.0);
+  // Inhomogeneous: one interior node pushed 1 mm (its elements change volume).
+  const int centre = [&] {
+    for (std::size_t n = 0; n < mesh.nodes.size(); ++n)
+      if ((mesh.nodes[n] - Eigen::Vector3d(3, 3, 3)).norm() < 1e-9) return static_cast<int>(n);
+    return -1;
+  }();
+  ASSERT_GE(centre, 0);
+  ur[3 * centre] = 1.0;
+  const double r0 = energy(0, ur), r1 = energy(1, ur), r10 = energy(10, ur), r50 = energy(50, ur);
+  EXPECT_LT(r0, r1);
+  EXPECT_LT(r1, r10);
+  EXPECT_LT(r10, r50);
+  // β = K/μ (α = 1) is the plain tet4.
+  FeModel t4 = model_from_mesh(mesh, ElementType::Tet4, "box");
+  t4.materials = {neo(100, 5000)};
+  const double plain = Assembler(t4).evaluate(ur, 0.0, nullptr, nullptr).energy;
+  EXPECT_NEAR(r50, plain, 1e-10 * plain);
+  // Energy and residual linear in α at fixed u: E(β) = E(0) + (β/50)(E_tet4 − E(0)).
+  EXPECT_NEAR(r10, r0 + 0.2 * (plain - r0), 1e-10 * plain);
+}
+
+TEST(FemAssembler, StabilisedNodalPressureTangentMatchesFiniteDifferences) {
+  for (auto form : {VolumetricForm::Quadratic, VolumetricForm::Log, VolumetricForm::Ogden})
+    EXPECT_LT(tangent_error(ElementType::Tet4LockingFree, neo(500, 20000, form), 0.4, 20.0), 1e-6);
+  Material lin = neo(500, 20000);
+  lin.model = MaterialModel::LinearElastic;
+  EXPECT_LT(tangent_error(ElementType::Tet4LockingFree, lin, 0.4, 20.0), 1e-6);
+}
+
+// The trust region (Steihaug–Toint PCG on the energy) reaches the line search's equilibrium.
+TEST(FemSolver, TrustRegionAgreesWithLineSearch) {
+  for (auto type : {ElementType::Tet4, ElementType::Tet4LockingFree}) {
+    FeModel m = gravity_box(type, 100, 5000, 4);
+    m.gravity_m_s2 = {9.81, -3, 0};
+    SolverParams p;
+    p.residual_tolerance = 1e-10;
+    p.trust_region = TrustRegionMode::Never;
+    const SolveResult a = solve(m, p, reg::null_progress());
+    p.trust_region = TrustRegionMode::Always;
+    const SolveResult b = solve(m, p, reg::null_progress());
+    ASSERT_TRUE(a.converged && b.converged) << a.failure << b.failure;
+    EXPECT_TRUE(b.report.details["trust_region"].get<bool>());
+    EXPECT_FALSE(a.report.details["trust_region"].get<bool>());
+    EXPECT_LT((a.u - b.u).cwiseAbs().maxCoeff(), 1e-6 * a.u.cwiseAbs().maxCoeff()) << to_string(type);
+    EXPECT_LE(b.steps.back().energy, a.steps.back().energy + 1e-9 * std::abs(a.steps.back().energy));
+  }
+}
+
+// Auto: a load step the line search cannot converge hands the retries to the trust region.
+// Here the line search gets 3 iterations per step and may cut the step only to 0.3: alone
+// ("never") it stops at λ = 0; with the hand-over the trust region (its own iteration cap)
+// solves the retried steps. (The mechanics only; the phantom case of docs/fem.md is the
+// robustness evidence.)
+TEST(FemSolver, TrustRegionTakesOverAfterAFailedStep) {
+  FeModel m = gravity_box(ElementType::Tet4LockingFree, 100, 5000, 3);
+  SolverParams p;
+  p.initial_load_step = 1.0;
+  p.max_iterations = 3;
+  p.min_load_step = 0.3;
+  p.trust_region_max_iterations = 40;
+  p.trust_region = TrustRegionMode::Never;
+  const SolveResult n = solve(m, p, reg::null_progress());
+  EXPECT_FALSE(n.converged);
+  EXPECT_FALSE(n.report.details["trust_region"].get<bool>());
+  EXPECT_NE(n.failure.find("no convergence"), std::string::npos) << n.failure;
+  p.trust_region = TrustRegionMode::Auto;
+  const SolveResult r = solve(m, p, reg::null_progress());
+  ASSERT_TRUE(r.converged) << r.failure;
+  EXPECT_TRUE(r.report.details["trust_region"].get<bool>());
+  EXPECT_FALSE(r.steps.front().trust_region);
+  EXPECT_FALSE(r.steps.front().converged);
+  EXPECT_TRUE(r.steps.back().trust_region);
+  // The same equilibrium as an unhampered line-search solve.
+  const SolveResult ref = solve(m, {}, reg::null_progress());
+  ASSERT_TRUE(ref.converged);
+  EXPECT_LT((ref.u - r.u).cwiseAbs().maxCoeff(), 1e-3 * ref.u.cwiseAbs().maxCoeff());
+}
+

@@ -301,11 +301,14 @@ Scene parse_scene(const json& j, const std::string& path) {
     check_keys(c, sv, "solver",
                {"element", "method", "initial_load_step", "min_load_step", "max_load_step", "max_iterations",
                 "target_iterations", "residual_tolerance", "intermediate_residual_tolerance", "line_search", "max_bfgs_updates", "reform_each_step",
-                "extrapolate", "max_steps", "preconditioner", "preconditioner_volumetric_scale", "cg_refresh_iterations"});
+                "extrapolate", "max_steps", "preconditioner", "preconditioner_volumetric_scale", "cg_refresh_iterations",
+                "pressure_stabilisation", "trust_region", "trust_region_max_iterations"});
     auto& p = s.solver;
     try {
       if (sv.contains("element")) s.element = parse_element_type(text(c, sv["element"], "solver.element"));
       if (sv.contains("method")) p.method = parse_nonlinear_method(text(c, sv["method"], "solver.method"));
+      if (sv.contains("trust_region"))
+        p.trust_region = parse_trust_region_mode(text(c, sv["trust_region"], "solver.trust_region"));
     } catch (const reg::Error& e) {
       reg::fail_file(path, e.what());
     }
@@ -338,6 +341,13 @@ Scene parse_scene(const json& j, const std::string& path) {
     if (sv.contains("preconditioner_volumetric_scale"))
       p.preconditioner_volumetric_scale =
           positive(c, sv["preconditioner_volumetric_scale"], "solver.preconditioner_volumetric_scale");
+    if (sv.contains("trust_region_max_iterations"))
+      p.trust_region_max_iterations = integer(c, sv["trust_region_max_iterations"], "solver.trust_region_max_iterations");
+    if (sv.contains("pressure_stabilisation")) {
+      if (!sv["pressure_stabilisation"].is_number() || !(sv["pressure_stabilisation"].get<double>() >= 0))
+        c.fail("solver.pressure_stabilisation", "must be a number ≥ 0 (units of the shear modulus)");
+      s.pressure_stabilisation = sv["pressure_stabilisation"].get<double>();
+    }
     if (sv.contains("cg_refresh_iterations"))
       p.cg_refresh_iterations = integer(c, sv["cg_refresh_iterations"], "solver.cg_refresh_iterations");
     if (p.max_iterations < 1 || p.target_iterations < 1 || p.max_bfgs_updates < 1 || p.max_steps < 1)
@@ -375,6 +385,7 @@ FeModel build_model(const Scene& s, const reg::TetMesh& mesh) {
   Ctx c{s.path};
   const json& j = s.json;
   FeModel m = model_from_mesh(mesh, s.element, s.mesh_file);
+  m.pressure_stabilisation = s.pressure_stabilisation;
   // Materials: later entries override earlier ones.
   std::vector<int> assigned(m.element_count(), -1);
   const json& mats = j["materials"];

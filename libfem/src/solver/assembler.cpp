@@ -34,7 +34,7 @@ inline void scatter_block(const SparsePattern& P, double* values, int a, int b, 
 // anp: add V p̄ ∂J/∂x and V p̄ ∂²J/∂x² with the isochoric-only material (tet4 only).
 template <int NPE>
 bool element_kernel(const Material& mat, int nq, const double* grad, const double* weight, const Eigen::Vector3d* ue,
-                    bool anp, double pbar, bool want_K, double& W, Eigen::Matrix<double, 3 * NPE, 1>& f,
+                    bool anp, double pbar, double alpha, bool want_K, double& W, Eigen::Matrix<double, 3 * NPE, 1>& f,
                     Eigen::Matrix<double, 3 * NPE, 3 * NPE>& K, double& minJ) {
   f.setZero();
   if (want_K) K.setZero();
@@ -71,21 +71,40 @@ bool element_kernel(const Material& mat, int nq, const double* grad, const doubl
       }
     }
     if (anp) {
-      // J-gradient term of the nodal volumetric energy (V_e p̄_e ∂J_e/∂x).
+      // J-gradient term of the nodal volumetric energy (V_e p̄_e ∂J_e/∂x) and the element share
+      // α of the volumetric energy, α V_e U(J_e) (stabilisation, see the header).
       const double V = w;
-      if (mat.model == MaterialModel::LinearElastic) {
+      const bool lin = mat.model == MaterialModel::LinearElastic;
+      const double Je = lin ? F.trace() - 2.0 : detF;
+      double Ue = 0, dUe = 0, d2Ue = 0;
+      if (alpha > 0) {
+        Material vm = mat;
+        if (lin) vm.volumetric = VolumetricForm::Quadratic;
+        if (!volumetric_energy(vm, Je, Ue, dUe, d2Ue)) return false;
+        W += alpha * V * Ue;
+      }
+      const double pe = pbar + alpha * dUe;
+      if (lin) {
         for (int a = 0; a < NPE; ++a)
-          f.template segment<3>(3 * a) += V * pbar * Eigen::Vector3d(g[3 * a], g[3 * a + 1], g[3 * a + 2]);
+          f.template segment<3>(3 * a) += V * pe * Eigen::Vector3d(g[3 * a], g[3 * a + 1], g[3 * a + 2]);
+        if (want_K && alpha > 0)
+          for (int a = 0; a < NPE; ++a)
+            for (int b = 0; b < NPE; ++b)
+              K.template block<3, 3>(3 * a, 3 * b) += (alpha * V * d2Ue) * Eigen::Vector3d(g[3 * a], g[3 * a + 1], g[3 * a + 2]) *
+                                                      Eigen::Vector3d(g[3 * b], g[3 * b + 1], g[3 * b + 2]).transpose();
       } else {
         const Eigen::Matrix3d H = F.inverse().transpose();
         Eigen::Matrix<double, 3, NPE> h;
         for (int a = 0; a < NPE; ++a) h.col(a) = H * Eigen::Vector3d(g[3 * a], g[3 * a + 1], g[3 * a + 2]);
-        for (int a = 0; a < NPE; ++a) f.template segment<3>(3 * a) += V * pbar * detF * h.col(a);
+        for (int a = 0; a < NPE; ++a) f.template segment<3>(3 * a) += V * pe * detF * h.col(a);
         if (want_K)
           for (int a = 0; a < NPE; ++a)
-            for (int b = 0; b < NPE; ++b)
+            for (int b = 0; b < NPE; ++b) {
               K.template block<3, 3>(3 * a, 3 * b) +=
-                  (V * pbar * detF) * (h.col(a) * h.col(b).transpose() - h.col(b) * h.col(a).transpose());
+                  (V * pe * detF) * (h.col(a) * h.col(b).transpose() - h.col(b) * h.col(a).transpose());
+              if (alpha > 0)
+                K.template block<3, 3>(3 * a, 3 * b) += (alpha * V * d2Ue * detF * detF) * h.col(a) * h.col(b).transpose();
+            }
       }
     }
   }
@@ -156,6 +175,18 @@ Assembler::Assembler(const FeModel& model) : model_(model) {
     }
   }
   for (const auto& [dof, force] : model.nodal_forces) f_ext_[dof] += force;
+
+  // Element share of the volumetric energy per material (nodal-pressure stabilisation).
+  material_alpha_.assign(model.materials.size(), 0.0);
+  if (anp_) {
+    reg::require(model.pressure_stabilisation >= 0 && std::isfinite(model.pressure_stabilisation),
+                 "pressure_stabilisation must be a non-negative number");
+    for (std::size_t m = 0; m < model.materials.size(); ++m) {
+      const Material& mat = model.materials[m];
+      const double bulk = mat.bulk_modulus_pa;  // the volumetric modulus (linear elastic too: λ + 2μ/3)
+      material_alpha_[m] = bulk > 0 ? std::min(1.0, model.pressure_stabilisation * mat.shear_modulus_pa / bulk) : 0.0;
+    }
+  }
 
   // Averaged-nodal-pressure patches: one pressure node per (node, material).
   std::vector<std::vector<int>> adjacency(nn);
@@ -350,6 +381,10 @@ Evaluation Assembler::evaluate_impl(const Eigen::VectorXd& u, double lambda, Eig
       if (mat.model == MaterialModel::LinearElastic) mat.volumetric = VolumetricForm::Quadratic;
       p_ok_[p] = volumetric_energy(mat, Jbar, pU_[p], pdU_[p], pd2U_[p]) &&
                  !(mat.model == MaterialModel::NeoHookean && !(Jbar > 0));
+      const double keep = 1.0 - material_alpha_[pnode_material_[p]];  // the nodal share
+      pU_[p] *= keep;
+      pdU_[p] *= keep;
+      pd2U_[p] *= keep;
     }
     for (int p = 0; p < np; ++p)
       if (!p_ok_[p]) {
@@ -394,7 +429,7 @@ Evaluation Assembler::evaluate_impl(const Eigen::VectorXd& u, double lambda, Eig
       Eigen::Matrix<double, 12, 1> f;
       Eigen::Matrix<double, 12, 12> K;
       ok = element_kernel<4>(mat, 1, grad_.data() + e * 12, weight_.data() + e, ue, anp, anp ? pbar_[e] : 0.0,
-                             want_K, W, f, K, minJ);
+                             anp ? material_alpha_[model_.element_material[e]] : 0.0, want_K, W, f, K, minJ);
       if (ok) store(f, K, 4);
     } else {
       Eigen::Vector3d ue[10];
@@ -402,7 +437,7 @@ Evaluation Assembler::evaluate_impl(const Eigen::VectorXd& u, double lambda, Eig
       Eigen::Matrix<double, 30, 1> f;
       Eigen::Matrix<double, 30, 30> K;
       ok = element_kernel<10>(mat, nq_, grad_.data() + static_cast<std::size_t>(e) * nq_ * 30,
-                              weight_.data() + static_cast<std::size_t>(e) * nq_, ue, false, 0.0, want_K, W, f, K,
+                              weight_.data() + static_cast<std::size_t>(e) * nq_, ue, false, 0.0, 0.0, want_K, W, f, K,
                               minJ);
       if (ok) store(f, K, 10);
     }

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <deque>
+#include <limits>
 #include <sstream>
 
 #include "fem/solver/assembler.hpp"
@@ -11,6 +12,16 @@
 #include "reg/core/timer.hpp"
 
 namespace fem {
+
+TrustRegionMode parse_trust_region_mode(const std::string& name) {
+  if (name == "auto") return TrustRegionMode::Auto;
+  if (name == "always") return TrustRegionMode::Always;
+  if (name == "never") return TrustRegionMode::Never;
+  reg::fail("solver.trust_region: unknown mode \"" + name + "\" (use auto, always or never)");
+}
+std::string to_string(TrustRegionMode mode) {
+  return mode == TrustRegionMode::Auto ? "auto" : mode == TrustRegionMode::Always ? "always" : "never";
+}
 
 NonlinearMethod parse_nonlinear_method(const std::string& name) {
   if (name == "newton") return NonlinearMethod::Newton;
@@ -42,6 +53,10 @@ nlohmann::json StepRecord::to_json() const {
                       {"shifted_tangents", shifted_tangents},
                       {"cg_iterations", cg_iterations},
                       {"negative_curvature", negative_curvature}};
+  if (trust_region) {
+    j["trust_region"] = true;
+    j["trust_rejections"] = trust_rejections;
+  }
   if (!note.empty()) j["note"] = note;
   return j;
 }
@@ -53,6 +68,13 @@ std::string num(double v) {
   s.precision(4);
   s << v;
   return s.str();
+}
+
+// Failures a globalisation can help with (not inverted input, not a singular tangent at u = 0).
+bool ok_for_trust(const std::string& why) {
+  return why.find("no convergence") != std::string::npos || why.find("line-search") != std::string::npos ||
+         why.find("descent") != std::string::npos || why.find("diverged") != std::string::npos ||
+         why.find("inverted") != std::string::npos || why.find("positive definite") != std::string::npos;
 }
 
 double max_nodal(const Eigen::VectorXd& v) {
@@ -155,6 +177,63 @@ CgResult pcg(const SparsePattern& P, const std::vector<double>& K, const Cholmod
   return out;
 }
 
+// Steihaug–Toint truncated PCG for the trust-region subproblem
+//     min m(x) = −bᵀx + ½ xᵀKx   subject to ‖x‖_M ≤ Δ
+// (Steihaug 1983; Toint 1981; Conn, Gould & Toint 2000, Alg. 7.5.1; Nocedal & Wright Alg. 7.2)
+// in the norm of the preconditioner M (‖x‖²_M = xᵀMx, tracked by the CG recurrences, so M is
+// only ever solved with): stops at ‖b − Kx‖ ≤ eta‖b‖, or on the boundary along the current
+// direction when it meets negative curvature or leaves the region. Returns ‖x‖_M in m_norm.
+CgResult pcg_trust(const SparsePattern& P, const std::vector<double>& K, const CholmodSolver& M,
+                   const Eigen::VectorXd& b, double eta, int max_iterations, double radius, Eigen::VectorXd& x,
+                   double& m_norm, bool& on_boundary) {
+  CgResult out;
+  on_boundary = false;
+  m_norm = 0;
+  const double bn = b.norm();
+  x.setZero(b.size());
+  if (!(bn > 0)) return out;
+  Eigen::VectorXd r = b, z, p, q;
+  M.solve(r, z);
+  p = z;
+  double rz = r.dot(z), xMx = 0, xMp = 0, pMp = rz;
+  auto to_boundary = [&] {  // x + τp with ‖x + τp‖_M = Δ, τ ≥ 0
+    const double disc = std::max(0.0, xMp * xMp + pMp * (radius * radius - xMx));
+    const double tau = (-xMp + std::sqrt(disc)) / pMp;
+    x += tau * p;
+    xMx = radius * radius;
+    on_boundary = true;
+  };
+  for (int it = 0; it < max_iterations; ++it) {
+    sym_matvec(P, K, p, q);
+    const double pq = p.dot(q);
+    ++out.iterations;
+    if (!(pq > 0)) {
+      out.negative_curvature = true;
+      to_boundary();
+      break;
+    }
+    const double alpha = rz / pq;
+    const double next = xMx + 2 * alpha * xMp + alpha * alpha * pMp;
+    if (next >= radius * radius) {
+      to_boundary();
+      break;
+    }
+    x += alpha * p;
+    r -= alpha * q;
+    xMx = next;
+    if (r.norm() <= eta * bn) break;
+    M.solve(r, z);
+    const double rz_new = r.dot(z);
+    const double beta = rz_new / rz;
+    xMp = beta * (xMp + alpha * pMp);
+    pMp = rz_new + beta * beta * pMp;
+    p = z + beta * p;
+    rz = rz_new;
+  }
+  m_norm = std::sqrt(std::max(0.0, xMx));
+  return out;
+}
+
 }  // namespace
 
 SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progress& progress) {
@@ -184,6 +263,12 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
   double eta = 0.1, rn_prev = 0;  // NewtonKrylov forcing term, previous residual
   double last_shift = 0;          // NewtonKrylov: the diagonal shift the last refresh needed
   int total_cg = 0;
+  // Trust region (Newton–Krylov): on from the start ("always") or after the first load step
+  // that fails with the line search ("auto"); the radius Δ (M-norm, mm-like) lives per step.
+  bool trust = krylov && params.trust_region == TrustRegionMode::Always;
+  double radius = std::numeric_limits<double>::infinity();
+  int trust_rejections = 0;
+  Eigen::VectorXd Kd;
   Bfgs bfgs;
   bool have_factor = false;
   int total_iterations = 0, cutbacks = 0;
@@ -294,9 +379,13 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
     bool need_factor = params.method == NonlinearMethod::Newton || params.reform_each_step || !have_factor;
     int it = 0;
     rn_prev = 0;
-    while (ok && !conv && it < params.max_iterations) {
+    radius = std::numeric_limits<double>::infinity();
+    rec.trust_region = trust;
+    const int max_it = trust ? std::max(params.max_iterations, params.trust_region_max_iterations) : params.max_iterations;
+    bool reuse_tangent = false;  // a rejected trust-region trial: same state, same K
+    while (ok && !conv && it < max_it) {
       ++it;
-      if (krylov) {
+      if (krylov && !reuse_tangent) {
         // The exact tangent for the matrix-vector products.
         const Evaluation et = asmb.evaluate(ut, lt, nullptr, &K);
         if (!et.ok) {
@@ -336,12 +425,72 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
         }
         eta = std::max({eta, 0.5 * rtol * rref / std::max(rn, 1e-300), 1e-10});
         minus_R = -R;
-        const CgResult cg = pcg(asmb.pattern(), K, chol, minus_R, eta, params.cg_max_iterations, delta);
+        double m_norm = 0;
+        bool on_boundary = false;
+        const CgResult cg = trust ? pcg_trust(asmb.pattern(), K, chol, minus_R, eta, params.cg_max_iterations, radius,
+                                              delta, m_norm, on_boundary)
+                                  : pcg(asmb.pattern(), K, chol, minus_R, eta, params.cg_max_iterations, delta);
         rec.cg_iterations += cg.iterations;
         total_cg += cg.iterations;
         if (cg.negative_curvature) ++rec.negative_curvature;
         fresh_factor = rec.factorisations > 0 && cg.iterations <= 1;
         if (cg.iterations > params.cg_refresh_iterations) need_factor = true;
+        if (trust) {
+          // Trust-region step: accept when the energy falls by a fair share of what the
+          // quadratic model predicts (ρ = actual / predicted decrease), else shrink Δ and retry.
+          sym_matvec(asmb.pattern(), K, delta, Kd);
+          const double predicted = -(R.dot(delta) + 0.5 * delta.dot(Kd));
+          un = ut + delta;
+          const Evaluation e2 = asmb.evaluate(un, lt, &Rn, nullptr);
+          double rho = -1;
+          double rnew = std::numeric_limits<double>::infinity();
+          if (e2.ok) {
+            asmb.apply_constraints(nullptr, &Rn);
+            rnew = Rn.norm();
+            const double actual = energy - e2.energy;
+            // Near convergence the energy difference drowns in rounding: judge by the residual.
+            const double noise = 1e-11 * (std::abs(energy) + std::abs(e2.energy));
+            if (std::abs(actual) <= noise && std::abs(predicted) <= noise)
+              rho = rnew < rn ? 1.0 : -1.0;
+            else if (predicted > 0)
+              rho = actual / predicted;
+          }
+          const double dnorm = std::isfinite(m_norm) && m_norm > 0 ? m_norm : 1.0;
+          if (rho < 0.25) radius = 0.25 * dnorm;
+          else if (rho > 0.75 && on_boundary) radius = 2 * radius;
+          if (params.trace)
+            progress.message("λ " + num(lt) + " it " + std::to_string(it) + ": trust region " +
+                             (rho > params.trust_region_accept ? "accepted" : "rejected") + ", ρ " + num(rho) +
+                             ", |R| " + num(rnew) + ", |δ|_M " + num(m_norm) + (on_boundary ? " (boundary)" : "") +
+                             ", min J " + num(e2.ok ? e2.min_J : 0.0) + ", cg " + std::to_string(cg.iterations));
+          if (!(rho > params.trust_region_accept)) {
+            ++trust_rejections;
+            ++rec.trust_rejections;
+            if (!(radius > 1e-12)) {
+              why = "the trust region collapsed (no step lowers the energy)";
+              ok = false;
+              break;
+            }
+            reuse_tangent = true;
+            continue;  // same state, same tangent and factor, smaller region
+          }
+          reuse_tangent = false;
+          if (!std::isfinite(rnew) || rnew > 1e6 * rref) {
+            why = "the iteration diverged (residual " + num(rnew) + ")";
+            ok = false;
+            break;
+          }
+          ut = un;
+          R = Rn;
+          rn_prev = rn;
+          rn = rnew;
+          energy = e2.energy;
+          rec.min_J = e2.min_J;
+          rec.increment_mm = max_nodal(delta);
+          ++total_iterations;
+          conv = rn <= rtol * rref || rn <= params.absolute_residual;
+          continue;
+        }
       } else {
         if (params.method == NonlinearMethod::Bfgs)
           bfgs.apply(chol, R, delta);
@@ -428,7 +577,7 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
     rec.iterations = it;
     rec.residual = rn;
     rec.energy = energy;
-    if (ok && !conv) why = "no convergence in " + std::to_string(params.max_iterations) + " iterations";
+    if (ok && !conv) why = "no convergence in " + std::to_string(max_it) + " iterations";
     rec.converged = ok && conv;
     rec.seconds = step_timer.seconds();
     if (rec.converged) {
@@ -446,6 +595,9 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
       rec.note = why;
       res.steps.push_back(rec);
       ++cutbacks;
+      // Auto: a step the line search could not converge is retried (smaller) with the trust region,
+      // and the rest of the solve keeps it.
+      if (krylov && params.trust_region == TrustRegionMode::Auto && !trust && ok_for_trust(why)) trust = true;
       progress.message("load factor " + num(lt) + ": " + why + "; cutting the step back (" +
                        num(step_timer.seconds()) + " s)");
       dl *= 0.5;
@@ -471,6 +623,8 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
   nlohmann::json steps = nlohmann::json::array();
   for (const auto& s : res.steps) steps.push_back(s.to_json());
   rep.details = {{"element", to_string(model.element)},
+                 {"trust_region", trust},
+                 {"trust_region_rejections", trust_rejections},
                  {"method", to_string(params.method)},
                  {"nodes", model.node_count()},
                  {"elements", model.element_count()},

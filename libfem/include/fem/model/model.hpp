@@ -41,6 +41,9 @@ struct FeModel {
   Eigen::Vector3d gravity_m_s2 = Eigen::Vector3d::Zero();  // uniform acceleration, scaled by λ
   std::vector<std::pair<int, double>> nodal_forces;        // (dof, Pa·mm²) dead loads, scaled by λ
   std::vector<Constraint> constraints;                     // one per constrained dof (no repeats)
+  // Tet4LockingFree: element share of the volumetric energy, in units of the shear modulus
+  // (α = min(1, β μ/K); see fem/solver/assembler.hpp). 0: pure averaged nodal pressure.
+  double pressure_stabilisation = 0.0;
   int mesh_node_count = 0;  // nodes of the input mesh (a tet10 built from tet4 appends midpoints)
 
   std::size_t node_count() const { return nodes.size(); }

@@ -34,7 +34,10 @@
 //   "newton"), initial_load_step, min_load_step, max_load_step, max_iterations, target_iterations,
 //   residual_tolerance, intermediate_residual_tolerance, line_search, max_bfgs_updates, reform_each_step, extrapolate, max_steps,
 //   preconditioner ("tangent" | "element": newton-krylov's factor for tet4-locking-free),
-//   preconditioner_volumetric_scale, cg_refresh_iterations (see fem/solver/solver.hpp).
+//   preconditioner_volumetric_scale, cg_refresh_iterations (see fem/solver/solver.hpp),
+//   trust_region ("auto" | "always" | "never"), trust_region_max_iterations,
+//   pressure_stabilisation (β ≥ 0, tet4-locking-free: the element share of the volumetric
+//   energy in units of μ, default 0; see fem/solver/assembler.hpp).
 // output: mesh (.vtu with point data displacement_mm), nodal_displacement_csv
 //   (node,x,y,z,ux,uy,uz in mm, the mesh file's node order), report (.json).
 #include <nlohmann/json.hpp>
@@ -51,6 +54,7 @@ struct Scene {
   nlohmann::json json;    // as read (validated)
   std::string mesh_file;  // resolved against the scene's directory
   ElementType element = ElementType::Tet4LockingFree;
+  double pressure_stabilisation = FeModel{}.pressure_stabilisation;  // solver.pressure_stabilisation
   SolverParams solver;
   std::string output_mesh, output_csv, output_report;  // resolved; empty when not asked for
 };

@@ -14,6 +14,15 @@
 // nodes (Joldes' nodal pressure), and the tangent adds Σ_p V_p U''(J̄_p) g_p g_pᵀ
 // (g_p = ∂J̄_p/∂x couples each node with its 2-ring) to the element terms: it is exact, so
 // Newton converges quadratically and the finite-difference check holds.
+// Stabilisation (FeModel::pressure_stabilisation β): the nodal average alone does not see
+// an element whose J_e collapses while its patch average J̄ stays put (a zero-energy volumetric
+// mode of the averaged element; measured on the phantom breast meshes: an interior tet at
+// J_e 0.08 inside patches at J̄ 0.67, after which Newton stalls). A share α = min(1, β μ/K) of the
+// volumetric energy is integrated per element instead:
+//     Π_vol = (1 − α) Σ_p V_p U(J̄_p) + α Σ_e V_e U(J_e),
+// so that mode costs an element volumetric stiffness β μ (of the order of the shear stiffness:
+// no locking, which needs K ≫ μ per element), and homogeneous states — the patch test — keep
+// the material's exact energy U(J). β = 0 is the unstabilised element of earlier versions.
 //
 // Matrix: all 3·n dofs, symmetric, upper triangle in compressed columns (CHOLMOD stype 1).
 // Constrained dofs are eliminated by zeroing their rows/columns (apply_constraints).
@@ -110,6 +119,7 @@ class Assembler {
   std::vector<int> pnode_elem_ptr_, pnode_elems_;  // elements of each pressure node
   std::vector<int> pnode_node_ptr_, pnode_nodes_;  // sorted patch nodes of each pressure node
   std::vector<int> pnode_local_;                   // [p][elem-in-patch][4]: position in patch nodes
+  std::vector<double> material_alpha_;             // element share α of the volumetric energy per material
 };
 
 }  // namespace fem

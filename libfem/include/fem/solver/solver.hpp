@@ -49,6 +49,15 @@ enum class NonlinearMethod { Newton, Bfgs, NewtonKrylov };
 NonlinearMethod parse_nonlinear_method(const std::string& name);
 std::string to_string(NonlinearMethod method);
 
+// Globalisation of Newton–Krylov: the line search on δ·R (fast when the tangent is positive
+// definite), or a trust region on the energy Π (robust where the tangent is indefinite).
+//   Auto (default): line search; after the first load step that fails (no convergence, a
+//   failed line search, divergence, an inverted element) the retry and the rest of the solve
+//   use the trust region. Always / Never: one of the two throughout.
+enum class TrustRegionMode { Auto, Always, Never };
+TrustRegionMode parse_trust_region_mode(const std::string& name);  // "auto", "always", "never"
+std::string to_string(TrustRegionMode mode);
+
 struct SolverParams {
   NonlinearMethod method = NonlinearMethod::NewtonKrylov;
   double initial_load_step = 0.5;   // first Δλ (cut back on failure; 0.25 cost 25 % more CPU on the bench)
@@ -76,6 +85,9 @@ struct SolverParams {
   int cg_refresh_iterations = 25;       // NewtonKrylov: refactorise the preconditioner beyond this
   bool element_preconditioner = false;           // tet4-locking-free: the element-pattern preconditioner
   double preconditioner_volumetric_scale = 0.2;  // its volumetric scale (see Assembler::preconditioner)
+  TrustRegionMode trust_region = TrustRegionMode::Auto;  // NewtonKrylov only
+  int trust_region_max_iterations = 60;  // per load step with the trust region (rejections count)
+  double trust_region_accept = 1e-4;     // accept a step when actual/predicted energy decrease > this
   bool extrapolate = true;         // predictor u + (Δλ/Δλ_prev)(u − u_prev)
   int max_steps = 200;
   bool trace = false;  // one progress message per iteration
@@ -86,6 +98,8 @@ struct StepRecord {
   bool converged = false;
   int iterations = 0, factorisations = 0, shifted_tangents = 0;
   int cg_iterations = 0, negative_curvature = 0;  // NewtonKrylov
+  bool trust_region = false;                      // the step used the trust region
+  int trust_rejections = 0;                       // its rejected trial steps
   double residual0 = 0, residual = 0;  // Pa·mm²
   double increment_mm = 0;             // max nodal |Δu| of the last iteration
   double energy = 0;                   // Π at the end of the step (Pa·mm³)
