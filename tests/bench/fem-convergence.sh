@@ -10,7 +10,11 @@
 # Prints one row per mesh: nodes, DOF (3·nodes), tets, max |u|, u at each point, max and rms
 # |Δu| over the points against the previous (coarser) mesh, and fem-solve wall/CPU seconds.
 # A mesh whose solve fails gets a row marked False (with the load factor reached).
-# The machine is shared: the CPU times are the fair figure.
+# The machine is shared: the CPU times are the fair figure (each row also gives the 1-minute
+# load average when its solve started).
+# REGFEM_CONV_SOLVER: a JSON object merged into each scene's "solver" (e.g. '{"element": "tet10"}'
+# or '{"trust_region": "never"}'); REGFEM_CONV_TAG: a suffix of the per-mesh result files so that
+# several configurations share one work folder (meshes are made once).
 #   tests/bench/fem-convergence.sh [BUILD_DIR] [WORK_DIR] [CELL_MM...]
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
@@ -21,9 +25,11 @@ shift $(( $# >= 2 ? 2 : $# ))
 cells=("$@")
 [[ ${#cells[@]} -gt 0 ]] || cells=(14 10 7 5)
 PY="${REGFEM_PYTHON:-/usr/bin/python3}"
+SOLVER_JSON="${REGFEM_CONV_SOLVER:-{\}}"
+TAG="${REGFEM_CONV_TAG:-}"
 mkdir -p "$W"
 W=$(cd "$W" && pwd)
-echo "== phantom mesh convergence ($(nproc) cores, OMP_NUM_THREADS=${OMP_NUM_THREADS:-unset}; $(uptime | sed 's/.*load/load/'))"
+echo "== phantom mesh convergence ($(nproc) cores, OMP_NUM_THREADS=${OMP_NUM_THREADS:-unset}; solver overrides $SOLVER_JSON; $(uptime | sed 's/.*load/load/'))"
 [[ -f "$W/phantom/mesh_labels.nii.gz" ]] || {
   "$build/bin/reg-phantom" --quiet -o "$W/phantom" --seed 11 --voxel-size 3 3 5 --breast-radii 60 55 \
     --projection 60 --fibroglandular-fraction 0.30
@@ -36,17 +42,18 @@ for cell in "${cells[@]}"; do
     --labels-keep 1 4 --cell-size "$cell" --facet-size "$cell" --facet-distance 3 --report "$M/mesh_report.json"
   "$PY" "$root/pipelines/mri2mri_prep.py" scene-env "$M" "$W" 0.30 8 50 > "$M/scene.env"
   "$root/pipelines/mri2mri-scene.sh" "$M" 106 190 "$M" |
-    "$PY" -c 'import json,sys; s=json.load(sys.stdin); s["output"]["nodal_displacement_csv"]=sys.argv[1]; print(json.dumps(s))' \
-      "$M/u.csv" > "$M/scene.json"
-  [[ -f "$M/u.csv" ]] && continue  # solved before (delete u.csv to re-time)
+    "$PY" -c 'import json,sys; s=json.load(sys.stdin); s["output"]["nodal_displacement_csv"]=sys.argv[1]; s["output"].pop("mesh", None); s.setdefault("solver", {}).update(json.loads(sys.argv[2])); print(json.dumps(s))' \
+      "$M/u$TAG.csv" "$SOLVER_JSON" > "$M/scene$TAG.json"
+  [[ -f "$M/u$TAG.csv" ]] && continue  # solved before (delete u$TAG.csv to re-time)
+  cut -d' ' -f1 /proc/loadavg > "$M/load$TAG"
   t0=$(date +%s.%N)
   rc=0
-  /usr/bin/time -f "%U %S" -o "$M/time" "$build/bin/fem-solve" --quiet "$M/scene.json" --report "$M/fem_report.json" \
+  /usr/bin/time -f "%U %S" -o "$M/time$TAG" "$build/bin/fem-solve" --quiet "$M/scene$TAG.json" --report "$M/fem_report$TAG.json" \
     || rc=$?
-  echo "$(echo "$(date +%s.%N) - $t0" | bc) $(tail -1 "$M/time")" > "$M/time"
+  echo "$(echo "$(date +%s.%N) - $t0" | bc) $(tail -1 "$M/time$TAG")" > "$M/time$TAG"
   [[ $rc -eq 0 ]] || echo "   cell $cell mm: fem-solve failed (exit $rc); the table marks it"
 done
-"$PY" - "${dirs[@]}" <<'PY'
+"$PY" - "$TAG" "${dirs[@]}" <<'PY'
 import json, sys
 import numpy as np
 
@@ -76,15 +83,18 @@ def locate(nodes, tets, pts):
 
 import os
 meshes, failed = [], []
-for d in sys.argv[1:]:
+tag = sys.argv[1]
+for d in sys.argv[2:]:
     nodes, tets, labels = read_tets(d + "/mesh.msh")
-    rep = json.load(open(d + "/fem_report.json"))
-    wall, us, ss = (float(v) for v in open(d + "/time").read().split()[-3:])
-    m = dict(dir=d, nodes=nodes, tets=tets, labels=labels, rep=rep, wall=wall, cpu=us + ss)
-    if not os.path.exists(d + "/u.csv"):
+    rep = json.load(open(d + f"/fem_report{tag}.json"))
+    wall, us, ss = (float(v) for v in open(d + f"/time{tag}").read().split()[-3:])
+    load = open(d + f"/load{tag}").read().strip() if os.path.exists(d + f"/load{tag}") else "?"
+    m = dict(dir=d, nodes=nodes, tets=tets, labels=labels, rep=rep, wall=wall, cpu=us + ss, load=load)
+    if not os.path.exists(d + f"/u{tag}.csv"):
         failed.append(m)
         continue
-    m["u"] = np.loadtxt(d + "/u.csv", delimiter=",", skiprows=1)[:, 4:7]
+    # Corner-node displacements (a tet10 solve appends midside nodes after the mesh nodes).
+    m["u"] = np.loadtxt(d + f"/u{tag}.csv", delimiter=",", skiprows=1)[:len(nodes), 4:7]
     meshes.append(m)
 m0 = meshes[0]
 b = m0["tets"][m0["labels"] == 1]
@@ -101,8 +111,8 @@ for p in cand:
     if ok: keep.append(p)
 pts = np.array(keep)
 print(f"embedded points ({len(pts)}, mm): " + "; ".join("(%.1f, %.1f, %.1f)" % tuple(p) for p in pts))
-print("| cell mm | nodes | DOF | tets | converged | max |u| mm | |u| at the points, mm | max |Δu| mm | rms |Δu| mm | wall s | CPU s |")
-print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+print("| cell mm | nodes | DOF | tets | converged | max |u| mm | |u| at the points, mm | max |Δu| mm | rms |Δu| mm | wall s | CPU s | load | steps | trust region |")
+print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
 prev = None
 for m in meshes:
     U = np.array([m["u"][m["tets"][t]].T @ w for t, w in locate(m["nodes"], m["tets"], pts)])
@@ -112,12 +122,14 @@ for m in meshes:
         d = np.linalg.norm(U - prev, axis=1)
         dmax, drms = f"{d.max():.3f}", f"{np.sqrt((d ** 2).mean()):.3f}"
     umax = np.linalg.norm(m["u"], axis=1).max()
-    print(f"| {cell} | {len(m['nodes'])} | {3 * len(m['nodes'])} | {len(m['tets'])} | {m['rep'].get('converged')} | "
+    det = m["rep"]["details"]
+    print(f"| {cell} | {len(m['nodes'])} | {det.get('dofs', 3 * len(m['nodes']))} | {len(m['tets'])} | {m['rep'].get('converged')} | "
           f"{umax:.3f} | {' '.join('%.2f' % v for v in np.linalg.norm(U, axis=1))} | {dmax} | {drms} | "
-          f"{m['wall']:.1f} | {m['cpu']:.1f} |")
+          f"{m['wall']:.1f} | {m['cpu']:.1f} | {m['load']} | {det.get('load_steps')} | {det.get('trust_region')} |")
     prev = U
 for m in failed:
     cell = m["dir"].rsplit("cell", 1)[1]
     print(f"| {cell} | {len(m['nodes'])} | {3 * len(m['nodes'])} | {len(m['tets'])} | False "
-          f"(λ {m['rep']['details'].get('lambda', 0):.3f}) | — | — | — | — | {m['wall']:.1f} | {m['cpu']:.1f} |")
+          f"(λ {m['rep']['details'].get('lambda', 0):.3f}) | — | — | — | — | {m['wall']:.1f} | {m['cpu']:.1f} | {m['load']} | "
+          f"{m['rep']['details'].get('load_steps')} | {m['rep']['details'].get('trust_region')} |")
 PY

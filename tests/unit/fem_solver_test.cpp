@@ -418,7 +418,7 @@ TEST(FemAssembler, StabilisedNodalPressureTangentMatchesFiniteDifferences) {
 // The trust region (Steihaug–Toint PCG on the energy) reaches the line search's equilibrium.
 TEST(FemSolver, TrustRegionAgreesWithLineSearch) {
   for (auto type : {ElementType::Tet4, ElementType::Tet4LockingFree}) {
-    FeModel m = gravity_box(type, 100, 5000, 4);
+    FeModel m = gravity_box(type, 100, 5000, 3);
     m.gravity_m_s2 = {9.81, -3, 0};
     SolverParams p;
     p.residual_tolerance = 1e-10;

@@ -182,7 +182,9 @@ CgResult pcg(const SparsePattern& P, const std::vector<double>& K, const Cholmod
 // (Steihaug 1983; Toint 1981; Conn, Gould & Toint 2000, Alg. 7.5.1; Nocedal & Wright Alg. 7.2)
 // in the norm of the preconditioner M (‖x‖²_M = xᵀMx, tracked by the CG recurrences, so M is
 // only ever solved with): stops at ‖b − Kx‖ ≤ eta‖b‖, or on the boundary along the current
-// direction when it meets negative curvature or leaves the region. Returns ‖x‖_M in m_norm.
+// direction when it meets negative curvature or leaves the region. With Δ = ∞ negative
+// curvature ends it as pcg does (the last iterate, or M⁻¹b at the first iteration), so the
+// first trial of a load step is the line-search method's direction. Returns ‖x‖_M in m_norm.
 CgResult pcg_trust(const SparsePattern& P, const std::vector<double>& K, const CholmodSolver& M,
                    const Eigen::VectorXd& b, double eta, int max_iterations, double radius, Eigen::VectorXd& x,
                    double& m_norm, bool& on_boundary) {
@@ -209,7 +211,12 @@ CgResult pcg_trust(const SparsePattern& P, const std::vector<double>& K, const C
     ++out.iterations;
     if (!(pq > 0)) {
       out.negative_curvature = true;
-      to_boundary();
+      if (std::isfinite(radius)) {
+        to_boundary();
+      } else if (it == 0) {  // no region yet: Steihaug's fallback, as pcg (M⁻¹b, a descent direction)
+        x = z;
+        xMx = rz;
+      }
       break;
     }
     const double alpha = rz / pq;

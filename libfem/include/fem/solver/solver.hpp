@@ -32,6 +32,18 @@
 // that is not positive definite is shifted, the next refresh starting at the shift that
 // worked. Measured (bench-fem, the mri2mri phantom): see docs/fem.md.
 //
+// Trust region (TrustRegionMode; Newton–Krylov only): the step minimises the quadratic model
+// of the energy Π inside ‖δ‖_M ≤ Δ by Steihaug–Toint PCG (M: the kept preconditioner factor)
+// and is accepted when the actual energy decrease is more than 1e-4 of the predicted one;
+// Δ shrinks to ¼‖δ‖_M when ρ < ¼ and doubles when ρ > ¾ on the boundary; Δ = ∞ at the start
+// of each load step (the plain inexact Newton step when it lowers the energy). Energy and
+// element inversion (Π = +∞) are what it tests, so an indefinite tangent (negative curvature
+// taken to the region's boundary) or a step that would crush an element cannot be accepted.
+// Why: where the tangent becomes indefinite (soft tissue under large load; the averaged
+// nodal-pressure tet's element modes) the line search on δ·R accepts steps that raise both
+// the residual and the energy, and Newton wanders until the step is cut back to nothing
+// (docs/fem.md, session 5: the μ 112 Pa DVF case and the 5 mm phantom mesh).
+//
 // Convergence: ‖R‖ ≤ residual_tolerance · ‖R₀‖ (R₀: the step's first residual) or
 // ‖R‖ ≤ absolute_residual (Pa·mm², = 1e-6 N). Units: u in mm, forces Pa·mm², energy Pa·mm³.
 #include <Eigen/Core>
