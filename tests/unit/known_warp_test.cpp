@@ -281,3 +281,74 @@ TEST(KnownWarp, ExtremesGiveClearErrors) {
   bump.radii = Eigen::Vector3d(10, 0, 10);
   EXPECT_THROW(KnownWarp({bump}), Error);
 }
+
+// The analytic render against the resampled image (a 12 mm warp): tests/integration/phantom_render_test.cpp
+// (~10 s under the sanitizers).
+
+// Zero warp: the analytic render is the prone phantom itself (same sub-samples) when noise-free,
+// while with noise it is another acquisition: independent noise of the same sigma (the resampled
+// image repeats the prone image's noise, the inverse crime of the old protocol).
+TEST(KnownWarp, AnalyticRenderOfTheIdentityIsAnotherAcquisition) {
+  KnownWarpParams wp;
+  wp.amplitude_mm = 0;
+  BreastPhantomParams p = small_params();
+  p.voxel_size_mm = {3, 3, 3};
+  const KnownWarp id = KnownWarp::for_phantom(BreastPhantomModel(p), wp);
+  // Noise-free: the same sub-samples of the same anatomy, bit for bit.
+  {
+    const KnownWarpInverse inverse(id);
+    PhantomRenderOptions pulled;
+    pulled.pull_back = &inverse;
+    const BreastPhantomModel model(p);
+    const Geometry g = phantom_geometry(p);
+    EXPECT_TRUE(render_phantom_image(model, g, pulled, null_progress()).voxels ==
+                render_phantom_image(model, g, PhantomRenderOptions{}, null_progress()).voxels);
+  }
+  const double sigma = 8;
+  p.noise_sigma = sigma;
+  const BreastPhantom ph = generate_breast_phantom(p, null_progress());
+  WarpRenderOptions ro;
+  ro.render = WarpRender::Analytic;
+  const WarpedPhantom an = apply_known_warp(ph, id, null_progress(), ro);
+  const WarpedPhantom rs = apply_known_warp(ph, id, null_progress());
+  EXPECT_TRUE(an.labels.voxels == ph.labels.voxels);
+  double ss = 0, sr = 0;
+  std::size_t n = 0;
+  for (std::size_t v = 0; v < ph.image.voxels.size(); ++v) {
+    if (ph.labels.voxels[v] != pl::kFat) continue;   // bright: Rician ≈ Gaussian
+    ss += std::pow(an.image.voxels[v] - ph.image.voxels[v], 2);
+    sr += std::pow(rs.image.voxels[v] - ph.image.voxels[v], 2);
+    ++n;
+  }
+  const double sd = std::sqrt(ss / n), sd_resampled = std::sqrt(sr / n);
+  std::printf("identity warp, noise %.0f: sd of (render - prone) %.2f analytic, %.4f resampled\n", sigma, sd,
+              sd_resampled);
+  EXPECT_NEAR(sd, sigma * std::sqrt(2.0), 0.15 * sigma * std::sqrt(2.0));   // two independent realisations
+  EXPECT_LT(sd_resampled, 0.01 * sigma);                                    // the same realisation
+}
+
+// A second contrast is applied per sub-sample before the partial-volume average: for a convex
+// remap g, mean(g(v)) ≥ g(mean(v)) (Jensen), with equality inside a tissue and a clear excess at
+// partial-volume edges — the dark rim of remapping a rendered image is absent.
+TEST(KnownWarp, SecondContrastIsAveragedAfterTheRemap) {
+  BreastPhantomParams p = small_params();
+  p.noise_sigma = 0;
+  p.voxel_size_mm = {3, 3, 3};
+  const BreastPhantomModel model(p);
+  const Geometry g = phantom_geometry(p);
+  auto remap = [](double v) { return (v - 450.0) * (v - 450.0) / 200.0; };
+  PhantomRenderOptions t2;
+  const ImageF plain = render_phantom_image(model, g, t2, null_progress());
+  PhantomRenderOptions second;
+  second.contrast = remap;
+  const ImageF other = render_phantom_image(model, g, second, null_progress());
+  double worst = 0, excess = 0;
+  for (std::size_t v = 0; v < plain.voxels.size(); ++v) {
+    const double d = other.voxels[v] - remap(plain.voxels[v]);
+    worst = std::min(worst, d / std::max(1.0, remap(plain.voxels[v])));
+    excess = std::max(excess, d);
+  }
+  std::printf("second contrast: min relative (mean g - g(mean)) %.2e, max excess %.1f\n", worst, excess);
+  EXPECT_GT(worst, -1e-5);   // float rounding only
+  EXPECT_GT(excess, 100);    // edges between tissues of different T2 signal
+}

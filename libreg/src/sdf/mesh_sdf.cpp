@@ -3,6 +3,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <numeric>
 #include <limits>
@@ -143,18 +144,18 @@ void parity_inside(const TriangleMesh& mesh, const Geometry& g, std::vector<unsi
 
 // Exact distances on one block of voxels (size 8, 4 or 2 per axis), recursively. A block whose
 // bounding ball is provably served by a list of faces (TriangleBvh::block_candidates: from the
-// BVH for 8³ blocks, from the enclosing block's list below) hands the list to its 8 children;
-// 2³ blocks give every voxel the exact minimum over their list (TriangleBvh::nearest_in_list:
-// half-space bounds skip the faces that cannot win, the rest are measured vectorised). A block
-// whose list would be too long uses its parent's list or splits; a single voxel then runs one
-// pruned BVH query.
+// BVH for 8³ blocks, from the enclosing 8³ list for 4³ blocks) hands an 8³ list to its 4³
+// children; a 4³ list serves its voxels directly, in 2³ groups of 8 points
+// (TriangleBvh::nearest_in_list8: the list's half-space bounds, tested for the group's box,
+// skip the faces that cannot win; the rest are measured at the 8 points in one vector). A block
+// whose list would be too long uses its parent's list or splits (its 2³ children then query the
+// BVH); a single voxel then runs one pruned BVH query.
 struct BlockSweep {
   const TriangleBvh& bvh;
   const Geometry& grid;
-  ScratchVector<double>& dist;
+  float* dist;   // the output image's voxels (unsigned distances, mm)
   std::size_t max_candidates;   // of a 2³ list
   TriangleBvh::CandidateList lists[4];
-  TriangleBvh::FaceSoA faces;
   long list_voxels = 0;
   long exact_evaluations = 0;
 
@@ -185,11 +186,11 @@ struct BlockSweep {
           for (int i = i0; i < i1; ++i) {
             const TriangleBvh::Nearest n = bvh.nearest(grid.voxel_world(i, j, k), hint);
             hint = n.face;
-            dist[grid.linear_index(i, j, k)] = std::sqrt(n.distance_sq);
+            dist[grid.linear_index(i, j, k)] = static_cast<float>(std::sqrt(n.distance_sq));
           }
       return;
     }
-    if (s > 2 && list.size() > 8) {
+    if (s > 4 && list.size() > 8) {
       children(i0, j0, k0, s, &list, level);
       return;
     }
@@ -197,15 +198,31 @@ struct BlockSweep {
   }
 
   void evaluate(int i0, int i1, int j0, int j1, int k0, int k1, const TriangleBvh::CandidateList& list) {
-    bvh.gather(list, faces);
     const Eigen::Vector3d far = grid.voxel_world(i1 - 1, j1 - 1, k1 - 1).cwiseAbs().cwiseMax(grid.voxel_world(i0, j0, k0).cwiseAbs());
     // Rounding in the bounds is far below this margin (mm); it only costs evaluations.
     const double tol = 1e-9 * (bvh.coordinate_scale() + far.maxCoeff() + list.max_d) + 1e-12;
-    for (int k = k0; k < k1; ++k)
-      for (int j = j0; j < j1; ++j)
-        for (int i = i0; i < i1; ++i) {
-          dist[grid.linear_index(i, j, k)] = std::sqrt(bvh.nearest_in_list(grid.voxel_world(i, j, k), list, faces, tol, &exact_evaluations));
-          ++list_voxels;
+    // 2³ groups of voxels, 8 points measured at once.
+    Eigen::Vector3d pts[8];
+    std::size_t idx[8];
+    double d2[8];
+    for (int k = k0; k < k1; k += 2)
+      for (int j = j0; j < j1; j += 2)
+        for (int i = i0; i < i1; i += 2) {
+          int n = 0;
+          for (int kk = k; kk < std::min(k + 2, k1); ++kk)
+            for (int jj = j; jj < std::min(j + 2, j1); ++jj)
+              for (int ii = i; ii < std::min(i + 2, i1); ++ii) {
+                pts[n] = grid.voxel_world(ii, jj, kk);
+                idx[n++] = grid.linear_index(ii, jj, kk);
+              }
+          // The group's full 2³ box (its voxels are corners of it).
+          const Eigen::Vector3d o = grid.voxel_world(i, j, k);
+          const Eigen::Vector3d box[4] = {grid.to_world(Eigen::Vector3d(i + 0.5, j + 0.5, k + 0.5)),
+                                          0.5 * (grid.voxel_world(i + 1, j, k) - o), 0.5 * (grid.voxel_world(i, j + 1, k) - o),
+                                          0.5 * (grid.voxel_world(i, j, k + 1) - o)};
+          bvh.nearest_in_list8(pts, n, list, tol, d2, &exact_evaluations, box);
+          for (int v = 0; v < n; ++v) dist[idx[v]] = static_cast<float>(std::sqrt(d2[v]));
+          list_voxels += n;
         }
   }
 
@@ -237,9 +254,13 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
   MeshSdfResult result;
   result.report.filter = "mesh-distance-field";
   const TriangleBvh bvh(mesh, params_.leaf_size);
+  const double t_bvh = timer.seconds();
   const int nx = grid.size[0], ny = grid.size[1], nz = grid.size[2];
   const std::size_t nvox = grid.voxel_count();
-  ScratchVector<double> dist(nvox);   // every voxel is written by the sweep
+  // The unsigned distances go straight into the output (float, as stored); every voxel is
+  // written by the sweep and signed afterwards.
+  result.distance = ImageF(grid);
+  float* const dist = result.distance.voxels.data();
 
   // 1. Exact unsigned distance, in blocks of 8³ → 4³ → 2³ voxels (BlockSweep): every voxel takes
   //    the exact minimum over a list of faces proven to contain its nearest one. Blocks are
@@ -253,23 +274,31 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
   constexpr int B = 8;
   const int bx = (nx + B - 1) / B, by = (ny + B - 1) / B, bz = (nz + B - 1) / B;
   const long blocks = static_cast<long>(bx) * by * bz;
-  const long bchunk = std::max(1L, blocks / std::clamp<long>(static_cast<long>(nvox / 100000), 1, 50));
   long list_voxels = 0, exact_evaluations = 0;
-  for (long b0 = 0; b0 < blocks; b0 += bchunk) {
-    const long b1 = std::min(blocks, b0 + bchunk);
+  // One parallel region (one barrier: the blocks' costs vary widely, so every barrier would idle
+  // a thread); the calling thread reports progress between its blocks.
+  std::atomic<long> done{0};
 #pragma omp parallel if (par) reduction(+ : list_voxels, exact_evaluations)
-    {
-      BlockSweep sweep{bvh, grid, dist, static_cast<std::size_t>(params_.max_block_candidates), {}, {}, 0, 0};
-#pragma omp for schedule(dynamic, 1)
-      for (long b = b0; b < b1; ++b)
-        sweep.process(static_cast<int>(b % bx) * B, static_cast<int>((b / bx) % by) * B,
-                      static_cast<int>(b / (static_cast<long>(bx) * by)) * B, B, nullptr, 0);
-      list_voxels += sweep.list_voxels;
-      exact_evaluations += sweep.exact_evaluations;
+  {
+    BlockSweep sweep{bvh, grid, dist, static_cast<std::size_t>(params_.max_block_candidates), {}, 0, 0};
+    const bool reporter = omp_get_thread_num() == 0;
+    long next_report = blocks / 50;
+#pragma omp for schedule(dynamic, 1) nowait
+    for (long b = 0; b < blocks; ++b) {
+      sweep.process(static_cast<int>(b % bx) * B, static_cast<int>((b / bx) % by) * B,
+                    static_cast<int>(b / (static_cast<long>(bx) * by)) * B, B, nullptr, 0);
+      const long d = done.fetch_add(1, std::memory_order_relaxed) + 1;
+      if (reporter && d >= next_report) {
+        progress.update((1.0 - sign_share) * static_cast<double>(d) / blocks, "distance");
+        next_report = d + blocks / 50;
+      }
     }
-    progress.update((1.0 - sign_share) * static_cast<double>(b1) / blocks, "distance");
+    list_voxels += sweep.list_voxels;
+    exact_evaluations += sweep.exact_evaluations;
   }
+  progress.update(1.0 - sign_share, "distance");
 
+  const double t_distance = timer.seconds();
   // 2. Sign.
   std::vector<unsigned char> inside;
   long winding_evaluations = 0, components = 0;
@@ -279,27 +308,53 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
   } else if (params_.sign == SignMethod::Winding) {
     inside.assign(nvox, 0);
     const double thr = params_.winding_threshold, beta = params_.winding_beta;
-    if (edges.unbalanced == 0) {
+    if (edges.unbalanced == 0 && !params_.winding_everywhere) {
       // Closed cycle: w is constant on sets of voxels joined by surface-free segments.
-      DisjointSets sets(nvox);
+      // The sets are unique (connected components) and a set's root is its lowest index, so
+      // the result does not depend on the order of the unions: z slabs are joined in parallel
+      // (their unions stay inside the slab), then across the slabs' borders.
+      DisjointSets sets(0);
+      sets.parent.resize(nvox);
       const double len[3] = {grid.spacing[0], grid.spacing[1], grid.spacing[2]};
       auto joined = [&](std::size_t a, std::size_t b, double l) {
-        return dist[a] + dist[b] > l * (1 + 1e-9) + 1e-9;
+        // float storage rounds by at most 2^-24 relative: the margin keeps the test conservative
+        return static_cast<double>(dist[a]) + static_cast<double>(dist[b]) > l * (1 + 1e-6) + 1e-9;
       };
-      for (int k = 0; k < nz; ++k)
-        for (int j = 0; j < ny; ++j)
-          for (int i = 0; i < nx; ++i) {
-            const std::size_t a = grid.linear_index(i, j, k);
-            if (i + 1 < nx && joined(a, a + 1, len[0])) sets.unite(static_cast<int>(a), static_cast<int>(a + 1));
-            if (j + 1 < ny && joined(a, a + nx, len[1])) sets.unite(static_cast<int>(a), static_cast<int>(a + nx));
-            const std::size_t up = a + static_cast<std::size_t>(nx) * ny;
-            if (k + 1 < nz && joined(a, up, len[2])) sets.unite(static_cast<int>(a), static_cast<int>(up));
-          }
+      const std::size_t plane = static_cast<std::size_t>(nx) * ny;
+      const int slabs = par ? std::min(nz, 16) : 1;
+      auto slab_start = [&](int s) { return static_cast<int>(static_cast<long>(s) * nz / slabs); };
+#pragma omp parallel for schedule(dynamic, 1) if (par)
+      for (int sl = 0; sl < slabs; ++sl) {
+        const int k0 = slab_start(sl), k1 = slab_start(sl + 1);
+        for (std::size_t v = k0 * plane; v < k1 * plane; ++v) sets.parent[v] = static_cast<int>(v);
+        for (int k = k0; k < k1; ++k)
+          for (int j = 0; j < ny; ++j)
+            for (int i = 0; i < nx; ++i) {
+              const std::size_t a = grid.linear_index(i, j, k);
+              if (i + 1 < nx && joined(a, a + 1, len[0])) sets.unite(static_cast<int>(a), static_cast<int>(a + 1));
+              if (j + 1 < ny && joined(a, a + nx, len[1])) sets.unite(static_cast<int>(a), static_cast<int>(a + nx));
+              if (k + 1 < k1 && joined(a, a + plane, len[2])) sets.unite(static_cast<int>(a), static_cast<int>(a + plane));
+            }
+      }
+      for (int sl = 1; sl < slabs; ++sl) {
+        const std::size_t base = static_cast<std::size_t>(slab_start(sl) - 1) * plane;
+        for (std::size_t a = base; a < base + plane; ++a)
+          if (joined(a, a + plane, len[2])) sets.unite(static_cast<int>(a), static_cast<int>(a + plane));
+      }
+      // Every voxel's root (read-only walks, in parallel).
+      std::vector<int> root(nvox);
+#pragma omp parallel for schedule(static) if (par)
+      for (long v = 0; v < static_cast<long>(nvox); ++v) {
+        int x = static_cast<int>(v);
+        while (sets.parent[x] != x) x = sets.parent[x];
+        root[v] = x;
+      }
       // Representative of each set: its voxel farthest from the surface (lowest index on ties).
-      std::vector<int> rep(nvox, -1);
+      std::vector<int> rep = std::move(sets.parent);
+      std::fill(rep.begin(), rep.end(), -1);
       for (std::size_t v = 0; v < nvox; ++v) {
-        const int root = sets.find(static_cast<int>(v));
-        if (rep[root] < 0 || dist[v] > dist[rep[root]]) rep[root] = static_cast<int>(v);
+        const int r = root[v];
+        if (rep[r] < 0 || dist[v] > dist[rep[r]]) rep[r] = static_cast<int>(v);
       }
       std::vector<int> roots;
       for (std::size_t v = 0; v < nvox; ++v)
@@ -312,11 +367,12 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
         root_inside[s] = bvh.winding_number(grid.voxel_world(i, j, k), beta) > thr;
       }
       for (std::size_t s = 0; s < roots.size(); ++s) rep[roots[s]] = root_inside[s] ? -2 : -3;
-      for (std::size_t v = 0; v < nvox; ++v) inside[v] = rep[sets.find(static_cast<int>(v))] == -2;
+#pragma omp parallel for schedule(static) if (par)
+      for (long v = 0; v < static_cast<long>(nvox); ++v) inside[v] = rep[root[v]] == -2;
       winding_evaluations = static_cast<long>(roots.size());
       components = winding_evaluations;
     } else {
-      // Open or unbalanced surface: w varies continuously, so evaluate it everywhere.
+      // Open or unbalanced surface (w varies continuously) or on request: evaluate it everywhere.
       for (long r0 = 0; r0 < rows; r0 += chunk) {
         const long r1 = std::min(rows, r0 + chunk);
 #pragma omp parallel for schedule(dynamic, 1) if (par)
@@ -333,16 +389,18 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
     }
   }
 
-  result.distance = ImageF(grid);
-  double dmin = 1e300, dmax = -1e300;
+  const double t_sign = timer.seconds();
+  float dmin = std::numeric_limits<float>::infinity(), dmax = -dmin;
   long inside_count = 0;
-  for (std::size_t v = 0; v < nvox; ++v) {
-    double d = dist[v];
-    if (!inside.empty() && inside[v]) {
+  const bool sign = !inside.empty();
+#pragma omp parallel for schedule(static) if (par) reduction(min : dmin) reduction(max : dmax) reduction(+ : inside_count)
+  for (long v = 0; v < static_cast<long>(nvox); ++v) {
+    float d = dist[v];
+    if (sign && inside[v]) {
       d = -d;
+      dist[v] = d;
       ++inside_count;
     }
-    result.distance.voxels[v] = static_cast<float>(d);
     dmin = std::min(dmin, d);
     dmax = std::max(dmax, d);
   }
@@ -368,6 +426,10 @@ MeshSdfResult MeshDistanceField::run(const TriangleMesh& mesh, const Geometry& g
                  {"inside_voxels", inside_count},
                  {"min_mm", dmin},
                  {"max_mm", dmax},
+                 {"seconds_bvh", t_bvh},
+                 {"seconds_distance", t_distance - t_bvh},
+                 {"seconds_sign", t_sign - t_distance},
+                 {"seconds_output", rep.seconds - t_sign},
                  {"threads", omp_get_max_threads()}};
   return result;
 }

@@ -32,6 +32,18 @@
 // that is not positive definite is shifted, the next refresh starting at the shift that
 // worked. Measured (bench-fem, the mri2mri phantom): see docs/fem.md.
 //
+// Trust region (TrustRegionMode; Newton–Krylov only): the step minimises the quadratic model
+// of the energy Π inside ‖δ‖_M ≤ Δ by Steihaug–Toint PCG (M: the kept preconditioner factor)
+// and is accepted when the actual energy decrease is more than 1e-4 of the predicted one;
+// Δ shrinks to ¼‖δ‖_M when ρ < ¼ and doubles when ρ > ¾ on the boundary; Δ = ∞ at the start
+// of each load step (the plain inexact Newton step when it lowers the energy). Energy and
+// element inversion (Π = +∞) are what it tests, so an indefinite tangent (negative curvature
+// taken to the region's boundary) or a step that would crush an element cannot be accepted.
+// Why: where the tangent becomes indefinite (soft tissue under large load; the averaged
+// nodal-pressure tet's element modes) the line search on δ·R accepts steps that raise both
+// the residual and the energy, and Newton wanders until the step is cut back to nothing
+// (docs/fem.md, session 5: the μ 112 Pa DVF case and the 5 mm phantom mesh).
+//
 // Convergence: ‖R‖ ≤ residual_tolerance · ‖R₀‖ (R₀: the step's first residual) or
 // ‖R‖ ≤ absolute_residual (Pa·mm², = 1e-6 N). Units: u in mm, forces Pa·mm², energy Pa·mm³.
 #include <Eigen/Core>
@@ -48,6 +60,15 @@ enum class NonlinearMethod { Newton, Bfgs, NewtonKrylov };
 // "newton", "bfgs", "newton-krylov"
 NonlinearMethod parse_nonlinear_method(const std::string& name);
 std::string to_string(NonlinearMethod method);
+
+// Globalisation of Newton–Krylov: the line search on δ·R (fast when the tangent is positive
+// definite), or a trust region on the energy Π (robust where the tangent is indefinite).
+//   Auto (default): line search; after the first load step that fails (no convergence, a
+//   failed line search, divergence, an inverted element) the retry and the rest of the solve
+//   use the trust region. Always / Never: one of the two throughout.
+enum class TrustRegionMode { Auto, Always, Never };
+TrustRegionMode parse_trust_region_mode(const std::string& name);  // "auto", "always", "never"
+std::string to_string(TrustRegionMode mode);
 
 struct SolverParams {
   NonlinearMethod method = NonlinearMethod::NewtonKrylov;
@@ -76,6 +97,9 @@ struct SolverParams {
   int cg_refresh_iterations = 25;       // NewtonKrylov: refactorise the preconditioner beyond this
   bool element_preconditioner = false;           // tet4-locking-free: the element-pattern preconditioner
   double preconditioner_volumetric_scale = 0.2;  // its volumetric scale (see Assembler::preconditioner)
+  TrustRegionMode trust_region = TrustRegionMode::Auto;  // NewtonKrylov only
+  int trust_region_max_iterations = 60;  // per load step with the trust region (rejections count)
+  double trust_region_accept = 1e-4;     // accept a step when actual/predicted energy decrease > this
   bool extrapolate = true;         // predictor u + (Δλ/Δλ_prev)(u − u_prev)
   int max_steps = 200;
   bool trace = false;  // one progress message per iteration
@@ -86,6 +110,8 @@ struct StepRecord {
   bool converged = false;
   int iterations = 0, factorisations = 0, shifted_tangents = 0;
   int cg_iterations = 0, negative_curvature = 0;  // NewtonKrylov
+  bool trust_region = false;                      // the step used the trust region
+  int trust_rejections = 0;                       // its rejected trial steps
   double residual0 = 0, residual = 0;  // Pa·mm²
   double increment_mm = 0;             // max nodal |Δu| of the last iteration
   double energy = 0;                   // Π at the end of the step (Pa·mm³)

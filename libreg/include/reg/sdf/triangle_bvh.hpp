@@ -156,6 +156,15 @@ class TriangleBvh {
   // (if given) is increased by the number of exact distances computed.
   double nearest_in_list(const Eigen::Vector3d& p, const CandidateList& list, const FaceSoA& faces, double tol,
                          long* evaluations = nullptr) const;
+  // The same exact minimum for n ≤ 8 points at once (out[v] for points[v], mm²), bitwise the
+  // minimum of point_triangle_distance_sq over the list's faces for each point: the list's first
+  // face (its reference) gives each point an upper bound; every face whose half-space bound is
+  // below it (+ tol) at some point is measured at all points, vectorised over the points. The
+  // list must contain a nearest face of every point. With box = {g, a1, a2, a3} (mm) holding
+  // every point (p = g + Σ s_k a_k, |s_k| ≤ 1; e.g. a 2³ group of voxels), the bounds are tested
+  // for the box at once, against a linear model of the points' upper bounds (same answer, less work).
+  void nearest_in_list8(const Eigen::Vector3d* points, int n, const CandidateList& list, double tol, double* out,
+                        long* evaluations = nullptr, const Eigen::Vector3d* box = nullptr) const;
   // Exact squared distance (mm²) from p to the face in tree slot `slot` (the same arithmetic
   // as point_triangle_distance_sq on the mesh's face slot_face(slot)).
   double slot_distance_sq(const Eigen::Vector3d& p, int slot) const;
@@ -186,7 +195,11 @@ class TriangleBvh {
     Eigen::Vector3d q{0, 0, 0}, u{0, 0, 0};
   };
   Measured measure(const Eigen::Vector3d& c, int slot) const;
-  int build(int first, int count, int leaf_size, std::vector<Eigen::Vector3d>& centroids, int depth);
+  // Builds the subtree of faces [first, first + count) into node `index` (nodes_ pre-sized; the
+  // children's indices follow from subtree_nodes, so subtrees are built as parallel tasks).
+  struct BuildData;
+  void build(int index, int first, int count, const BuildData& data, int depth);
+  static int subtree_nodes(int count, int leaf_size, int depth);
   // Depth-first traversal from the root: visit(id, node) handles the node (a leaf's faces too)
   // and returns whether to go on into an inner node's children.
   template <class Visit>
@@ -206,10 +219,13 @@ class TriangleBvh {
   std::vector<Node> nodes_;
   std::vector<Multipole> poles_;
   std::vector<Eigen::Vector3d> tri_;   // 3 vertices per triangle, in tree order
+  // Slot s's vertices a, b, c as 9 contiguous doubles (x, y, z each).
+  const double* row9(int s) const { return tri_[3 * static_cast<std::size_t>(s)].data(); }
+  static_assert(sizeof(Eigen::Vector3d) == 3 * sizeof(double), "Vector3d must be 3 packed doubles");
   std::vector<int> face_ids_;          // tree order -> mesh face
   std::vector<unsigned char> degenerate_;   // tree order: zero-area triangle
+  bool any_degenerate_ = false;
   std::vector<int> slot_of_face_;      // mesh face -> tree order
-  std::vector<double> vert9_;          // tree order: a, b, c (x, y, z each), 9 doubles per face
   double coord_scale_ = 0;
   double mean_edge_ = 0;               // mean edge length (mm)
 };
