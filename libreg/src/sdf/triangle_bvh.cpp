@@ -1,7 +1,13 @@
+// No floating-point contraction in this file: the vectorised distance loops must give the scalar
+// results bit for bit, and the AVX-512 clones below would otherwise fuse multiply-adds.
+#pragma GCC optimize("fp-contract=off")
 #include "reg/sdf/triangle_bvh.hpp"
 
 #include <Eigen/Geometry>
+#include <Eigen/LU>
 #include <algorithm>
+#include <bit>
+#include <cstdint>
 #include <cmath>
 #include <numeric>
 
@@ -34,10 +40,10 @@ inline double box_distance_sq(const Eigen::Vector3d& p, const Eigen::Vector3d& l
 
 constexpr double kPi = 3.14159265358979323846;
 
-// The vectorised loops are also compiled for AVX2 and picked at run time (x86-64). No FMA: the
-// results are the same IEEE operations as the default build, bit for bit.
+// The vectorised loops are also compiled for AVX-512F and AVX2 and picked at run time (x86-64).
+// No FMA (fp-contract=off above): the same IEEE operations as the default build, bit for bit.
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-#define REG_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
+#define REG_SIMD_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
 #else
 #define REG_SIMD_CLONES
 #endif
@@ -45,6 +51,11 @@ constexpr double kPi = 3.14159265358979323846;
 }  // namespace
 
 namespace {
+// m ? a : b as a bit select (no branch; vectorises; exact).
+__attribute__((always_inline)) inline double sel(bool m, double a, double b) {
+  const std::uint64_t k = -static_cast<std::uint64_t>(m);
+  return std::bit_cast<double>((std::bit_cast<std::uint64_t>(a) & k) | (std::bit_cast<std::uint64_t>(b) & ~k));
+}
 inline bool is_degenerate(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
   const Eigen::Vector3d ab = b - a, ac = c - a;
   const double cross2 = ab.cross(ac).squaredNorm();
@@ -69,25 +80,27 @@ __attribute__((always_inline)) inline double ericson_sq(double px, double py, do
   const double vc = d1 * d4 - d3 * d2, vb = d5 * d2 - d1 * d6, va = d3 * d6 - d5 * d4;
   const double e43 = d4 - d3, e56 = d5 - d6;
   // Regions in Ericson's order: vertex a, vertex b, edge ab, vertex c, edge ac, edge bc, face.
-  const bool in_a = d1 <= 0 && d2 <= 0;
-  const bool in_b = !in_a && d3 >= 0 && d4 <= d3;
-  const bool in_ab = !in_a && !in_b && vc <= 0 && d1 >= 0 && d3 <= 0;
-  const bool rest = !in_a && !in_b && !in_ab;
-  const bool in_c = rest && d6 >= 0 && d5 <= d6;
-  const bool in_ac = rest && !in_c && vb <= 0 && d2 >= 0 && d6 <= 0;
-  const bool in_bc = rest && !in_c && !in_ac && va <= 0 && e43 >= 0 && e56 >= 0;
-  const bool in_face = rest && !in_c && !in_ac && !in_bc;
-  const double num = in_ab ? d1 : in_ac ? d2 : e43;
-  const double den = in_ab ? d1 - d3 : in_ac ? d2 - d6 : e43 + e56;
+  // Non-short-circuit & and bit selects (sel): no control flow, so the loops vectorise.
+  const bool in_a = (d1 <= 0) & (d2 <= 0);
+  const bool in_b = !in_a & (d3 >= 0) & (d4 <= d3);
+  const bool in_ab = !in_a & !in_b & (vc <= 0) & (d1 >= 0) & (d3 <= 0);
+  const bool rest = !in_a & !in_b & !in_ab;
+  const bool in_c = rest & (d6 >= 0) & (d5 <= d6);
+  const bool in_ac = rest & !in_c & (vb <= 0) & (d2 >= 0) & (d6 <= 0);
+  const bool in_bc = rest & !in_c & !in_ac & (va <= 0) & (e43 >= 0) & (e56 >= 0);
+  const bool in_face = rest & !in_c & !in_ac & !in_bc;
+  const double num = sel(in_ab, d1, sel(in_ac, d2, e43));
+  const double den = sel(in_ab, d1 - d3, sel(in_ac, d2 - d6, e43 + e56));
   const double t = num / den;
   const double inv = 1.0 / (va + vb + vc);
-  const double s = (in_ab || in_ac || in_bc) ? t : in_face ? vb * inv : 0.0;
-  const double w = in_face ? vc * inv : 0.0;
-  const bool at_b = in_b || in_bc;
-  const double Px = at_b ? bx : in_c ? cx : ax, Py = at_b ? by : in_c ? cy : ay, Pz = at_b ? bz : in_c ? cz : az;
-  const double Ex = in_ac ? acx : in_bc ? cx - bx : abx;
-  const double Ey = in_ac ? acy : in_bc ? cy - by : aby;
-  const double Ez = in_ac ? acz : in_bc ? cz - bz : abz;
+  const double s = sel(in_ab | in_ac | in_bc, t, sel(in_face, vb * inv, 0.0));
+  const double w = sel(in_face, vc * inv, 0.0);
+  const bool at_b = in_b | in_bc;
+  const double Px = sel(at_b, bx, sel(in_c, cx, ax)), Py = sel(at_b, by, sel(in_c, cy, ay)),
+               Pz = sel(at_b, bz, sel(in_c, cz, az));
+  const double Ex = sel(in_ac, acx, sel(in_bc, cx - bx, abx));
+  const double Ey = sel(in_ac, acy, sel(in_bc, cy - by, aby));
+  const double Ez = sel(in_ac, acz, sel(in_bc, cz - bz, abz));
   qx = (Px + s * Ex) + w * acx;
   qy = (Py + s * Ey) + w * acy;
   qz = (Pz + s * Ez) + w * acz;
@@ -143,46 +156,69 @@ double triangle_solid_angle(const Eigen::Vector3d& p, const Eigen::Vector3d& A, 
   return 2.0 * std::atan2(num, den);
 }
 
+struct TriangleBvh::BuildData {
+  int leaf_size = 4;
+  std::vector<Eigen::Vector3d> vertices, centroids, area_normals;   // by mesh face (3 vertices each)
+  std::vector<double> areas;
+};
+
+int TriangleBvh::subtree_nodes(int count, int leaf_size, int depth) {
+  if (count <= leaf_size || depth > 60) return 1;
+  const int mid = count / 2;
+  return 1 + subtree_nodes(mid, leaf_size, depth + 1) + subtree_nodes(count - mid, leaf_size, depth + 1);
+}
+
 TriangleBvh::TriangleBvh(const TriangleMesh& mesh, int leaf_size) {
   validate_mesh(mesh, "mesh");
   const int n = static_cast<int>(mesh.faces.size());
   face_ids_.resize(n);
   std::iota(face_ids_.begin(), face_ids_.end(), 0);
-  std::vector<Eigen::Vector3d> centroids(n);
+  BuildData data;
+  data.leaf_size = std::max(1, leaf_size);
+  data.centroids.resize(n);
+  data.area_normals.resize(n);
+  data.areas.resize(n);
+  data.vertices.resize(3 * static_cast<std::size_t>(n));
+  // The build reads the vertices per mesh face; the triangles are copied into tree order after
+  // it has permuted face_ids_.
+  const bool par = n >= 20000;
+#pragma omp parallel for schedule(static) if (par)
   for (int f = 0; f < n; ++f) {
     const auto& t = mesh.faces[f];
-    centroids[f] = (mesh.vertices[t[0]] + mesh.vertices[t[1]] + mesh.vertices[t[2]]) / 3.0;
+    const Eigen::Vector3d &a = mesh.vertices[t[0]], &b = mesh.vertices[t[1]], &c = mesh.vertices[t[2]];
+    data.vertices[3 * static_cast<std::size_t>(f)] = a;
+    data.vertices[3 * static_cast<std::size_t>(f) + 1] = b;
+    data.vertices[3 * static_cast<std::size_t>(f) + 2] = c;
+    data.centroids[f] = (a + b + c) / 3.0;
+    data.area_normals[f] = 0.5 * (b - a).cross(c - a);
+    data.areas[f] = data.area_normals[f].norm();
   }
+  const std::size_t nodes = static_cast<std::size_t>(subtree_nodes(n, data.leaf_size, 0));
+  nodes_.resize(nodes);
+  poles_.resize(nodes);
+#pragma omp parallel if (par)
+#pragma omp single
+  build(0, 0, n, data, 0);
   tri_.resize(3 * static_cast<std::size_t>(n));
-  // Triangles are copied into tree order after the build has permuted face_ids_.
-  nodes_.reserve(2 * static_cast<std::size_t>(n / std::max(1, leaf_size) + 1));
-  poles_.reserve(nodes_.capacity());
-  // Temporarily store the mesh's vertices per face so build() can compute boxes.
-  for (int f = 0; f < n; ++f)
-    for (int e = 0; e < 3; ++e) tri_[3 * f + e] = mesh.vertices[mesh.faces[f][e]];
-  std::vector<Eigen::Vector3d> by_face = tri_;
-  build(0, n, std::max(1, leaf_size), centroids, 0);
   slot_of_face_.resize(n);
   degenerate_.resize(n);
+  double edge_sum = 0;
+#pragma omp parallel for schedule(static) if (par)
   for (int s = 0; s < n; ++s) {
     const int f = face_ids_[s];
     slot_of_face_[f] = s;
-    for (int e = 0; e < 3; ++e) tri_[3 * s + e] = by_face[3 * f + e];
+    for (int e = 0; e < 3; ++e) tri_[3 * s + e] = data.vertices[3 * static_cast<std::size_t>(f) + e];
     degenerate_[s] = is_degenerate(tri_[3 * s], tri_[3 * s + 1], tri_[3 * s + 2]);
   }
+  any_degenerate_ = std::find(degenerate_.begin(), degenerate_.end(), 1) != degenerate_.end();
+  // The mean edge length in face order (a fixed summation order, whatever the threads).
+  for (int s = 0; s < n; ++s)
+    for (int e = 0; e < 3; ++e) edge_sum += (tri_[3 * s + (e + 1) % 3] - tri_[3 * s + e]).norm() / (3.0 * n);
+  mean_edge_ = edge_sum;
   for (const Eigen::Vector3d& v : mesh.vertices) coord_scale_ = std::max(coord_scale_, v.cwiseAbs().maxCoeff());
-  for (int s = 0; s < n; ++s)
-    for (int e = 0; e < 3; ++e) mean_edge_ += (tri_[3 * s + (e + 1) % 3] - tri_[3 * s + e]).norm() / (3.0 * n);
-  vert9_.resize(9 * static_cast<std::size_t>(n));
-  for (int s = 0; s < n; ++s)
-    for (int e = 0; e < 3; ++e)
-      for (int k = 0; k < 3; ++k) vert9_[9 * static_cast<std::size_t>(s) + 3 * e + k] = tri_[3 * static_cast<std::size_t>(s) + e][k];
 }
 
-int TriangleBvh::build(int first, int count, int leaf_size, std::vector<Eigen::Vector3d>& centroids, int depth) {
-  const int index = static_cast<int>(nodes_.size());
-  nodes_.emplace_back();
-  poles_.emplace_back();
+void TriangleBvh::build(int index, int first, int count, const BuildData& data, int depth) {
   Node node;
   Multipole pole;
   node.lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
@@ -191,35 +227,34 @@ int TriangleBvh::build(int first, int count, int leaf_size, std::vector<Eigen::V
   Eigen::Vector3d weighted = Eigen::Vector3d::Zero();
   double area_sum = 0;
   pole.area_normal.setZero();
+  const auto& centroids = data.centroids;
   for (int s = first; s < first + count; ++s) {
     const int f = face_ids_[s];
-    const Eigen::Vector3d& a = tri_[3 * f];
-    const Eigen::Vector3d& b = tri_[3 * f + 1];
-    const Eigen::Vector3d& c = tri_[3 * f + 2];
+    const Eigen::Vector3d& a = data.vertices[3 * static_cast<std::size_t>(f)];
+    const Eigen::Vector3d& b = data.vertices[3 * static_cast<std::size_t>(f) + 1];
+    const Eigen::Vector3d& c = data.vertices[3 * static_cast<std::size_t>(f) + 2];
     node.lo = node.lo.cwiseMin(a).cwiseMin(b).cwiseMin(c);
     node.hi = node.hi.cwiseMax(a).cwiseMax(b).cwiseMax(c);
     clo = clo.cwiseMin(centroids[f]);
     chi = chi.cwiseMax(centroids[f]);
-    const Eigen::Vector3d an = 0.5 * (b - a).cross(c - a);
-    const double area = an.norm();
-    pole.area_normal += an;
-    weighted += area * centroids[f];
-    area_sum += area;
+    pole.area_normal += data.area_normals[f];
+    weighted += data.areas[f] * centroids[f];
+    area_sum += data.areas[f];
   }
   pole.centre = area_sum > 0 ? Eigen::Vector3d(weighted / area_sum) : Eigen::Vector3d(0.5 * (node.lo + node.hi));
   pole.moment.setZero();
   for (int s = first; s < first + count; ++s) {
     const int f = face_ids_[s];
-    for (int e = 0; e < 3; ++e) pole.radius = std::max(pole.radius, (tri_[3 * f + e] - pole.centre).norm());
-    const Eigen::Vector3d an = 0.5 * (tri_[3 * f + 1] - tri_[3 * f]).cross(tri_[3 * f + 2] - tri_[3 * f]);
-    pole.moment += (centroids[f] - pole.centre) * an.transpose();
+    for (int e = 0; e < 3; ++e)
+      pole.radius = std::max(pole.radius, (data.vertices[3 * static_cast<std::size_t>(f) + e] - pole.centre).norm());
+    pole.moment += (centroids[f] - pole.centre) * data.area_normals[f].transpose();
   }
   poles_[index] = pole;
-  if (count <= leaf_size || depth > 60) {
+  if (count <= data.leaf_size || depth > 60) {
     node.first = first;
     node.count = count;
     nodes_[index] = node;
-    return index;
+    return;
   }
   int axis = 0;
   const Eigen::Vector3d extent = chi - clo;
@@ -231,11 +266,15 @@ int TriangleBvh::build(int first, int count, int leaf_size, std::vector<Eigen::V
                      if (centroids[x][axis] != centroids[y][axis]) return centroids[x][axis] < centroids[y][axis];
                      return x < y;
                    });
+  const int right = index + 1 + subtree_nodes(mid - first, data.leaf_size, depth + 1);
+  node.right = right;
   nodes_[index] = node;
-  build(first, mid - first, leaf_size, centroids, depth + 1);
-  const int right = build(mid, first + count - mid, leaf_size, centroids, depth + 1);
-  nodes_[index].right = right;
-  return index;
+  // Disjoint ranges of face_ids_ and of the node arrays: the subtrees build independently.
+#pragma omp task if (count > 8192) default(shared) firstprivate(index, first, mid, depth)
+  build(index + 1, first, mid - first, data, depth + 1);
+#pragma omp task if (count > 8192) default(shared) firstprivate(right, mid, first, count, depth)
+  build(right, mid, first + count - mid, data, depth + 1);
+#pragma omp taskwait
 }
 
 TriangleBvh::Nearest TriangleBvh::nearest(const Eigen::Vector3d& p, int hint_face) const {
@@ -312,7 +351,7 @@ void TriangleBvh::gather(const ScratchVector<int>& slots, FaceSoA& out) const {
   out.degenerate.resize(K);
   for (std::size_t t = 0; t < K; ++t) {
     const int s = slots[t];
-    const double* src = &vert9_[9 * static_cast<std::size_t>(s)];
+    const double* src = row9(s);
     for (int k = 0; k < 9; ++k) out.v[k][t] = src[k];
     out.degenerate[t] = degenerate_[s];
   }
@@ -388,12 +427,13 @@ REG_SIMD_CLONES void measured_test(const BallTest& b, const Eigen::Vector3d& c, 
                                    const double* QX, const double* QY, const double* QZ, double* UX, double* UY,
                                    double* UZ, double* A, unsigned char* P) {
   const double cx = c.x(), cy = c.y(), cz = c.z();
+  // std::sqrt may set errno (control flow): a loop of its own, the rest vectorises.
+  for (std::size_t t = 0; t < K; ++t) D[t] = std::sqrt(D[t]);
 #pragma omp simd
   for (std::size_t t = 0; t < K; ++t) {
-    const double d = std::sqrt(D[t]);
-    const double inv = d > 0 ? 1.0 / d : 0.0;
+    const double d = D[t];
+    const double inv = sel(d > 0, 1.0 / d, 0.0);
     const double ux = (cx - QX[t]) * inv, uy = (cy - QY[t]) * inv, uz = (cz - QZ[t]) * inv;
-    D[t] = d;
     UX[t] = ux;
     UY[t] = uy;
     UZ[t] = uz;
@@ -402,6 +442,143 @@ REG_SIMD_CLONES void measured_test(const BallTest& b, const Eigen::Vector3d& c, 
   }
 }
 }  // namespace
+
+namespace {
+// Squared distances from 8 points (X, Y, Z) to the non-degenerate faces rows[0..n) (9 doubles
+// each), minimum into B: the loop over the points vectorises (one face in all lanes).
+REG_SIMD_CLONES void min_distances8(const double* X, const double* Y, const double* Z, const double* const* rows,
+                                    std::size_t n, double* B) {
+  double b[8];
+  for (int v = 0; v < 8; ++v) b[v] = B[v];
+  for (std::size_t e = 0; e < n; ++e) {
+    const double* f = rows[e];
+    const double ax = f[0], ay = f[1], az = f[2], bx = f[3], by = f[4], bz = f[5], cx = f[6], cy = f[7], cz = f[8];
+#pragma omp simd
+    for (int v = 0; v < 8; ++v) {
+      double qx, qy, qz;
+      const double d = ericson_sq(X[v], Y[v], Z[v], ax, ay, az, bx, by, bz, cx, cy, cz, qx, qy, qz);
+      b[v] = sel(d < b[v], d, b[v]);
+    }
+  }
+  for (int v = 0; v < 8; ++v) B[v] = b[v];
+}
+// P[t] = some point v has ℓ_t(p_v) = A[t] + (X, Y, Z)[t]·p_v below cut[v].
+REG_SIMD_CLONES void needed8(const double* X, const double* Y, const double* Z, const double* cut, const double* A,
+                             const double* UX, const double* UY, const double* UZ, std::size_t K, unsigned char* P) {
+#pragma omp simd
+  for (std::size_t t = 0; t < K; ++t) {
+    bool need = false;
+    for (int v = 0; v < 8; ++v) need |= A[t] + UX[t] * X[v] + UY[t] * Y[v] + UZ[t] * Z[v] < cut[v];
+    P[t] = static_cast<unsigned char>(need);
+  }
+}
+// The same for points inside the box g + Σ s_k a_k, |s_k| ≤ 1 (G = g; H = a1, a2, a3, 9
+// doubles), given a linear model of their cuts, cut_v ≤ C + Σ_k β_k s_vk (F = C, W = β): with
+// α_k = u_t·a_k, ℓ_t(p_v) = ℓ_t(g) + Σ_k s_vk α_k < cut_v for some v implies
+// ℓ_t(g) − Σ_k |β_k − α_k| < C, which is tested instead (about half the work).
+REG_SIMD_CLONES void needed_box(const double* G, const double* H, const double* W, double F, const double* A,
+                                const double* UX, const double* UY, const double* UZ, std::size_t K, unsigned char* P) {
+  const double gx = G[0], gy = G[1], gz = G[2];
+#pragma omp simd
+  for (std::size_t t = 0; t < K; ++t) {
+    const double ell = A[t] + UX[t] * gx + UY[t] * gy + UZ[t] * gz;
+    const double s1 = std::abs(W[0] - (UX[t] * H[0] + UY[t] * H[1] + UZ[t] * H[2]));
+    const double s2 = std::abs(W[1] - (UX[t] * H[3] + UY[t] * H[4] + UZ[t] * H[5]));
+    const double s3 = std::abs(W[2] - (UX[t] * H[6] + UY[t] * H[7] + UZ[t] * H[8]));
+    P[t] = static_cast<unsigned char>(ell - ((s1 + s2) + s3) < F);
+  }
+}
+}  // namespace
+
+void TriangleBvh::nearest_in_list8(const Eigen::Vector3d* points, int n, const CandidateList& list, double tol,
+                                   double* out, long* evaluations, const Eigen::Vector3d* box) const {
+  if (n <= 0) return;
+  const std::size_t K = list.size();
+  if (K == 0) {
+    for (int v = 0; v < n; ++v) out[v] = std::numeric_limits<double>::infinity();
+    return;
+  }
+  alignas(64) double X[8], Y[8], Z[8], B[8], cut[8];
+  for (int v = 0; v < 8; ++v) {
+    const Eigen::Vector3d& p = points[std::min(v, n - 1)];   // unused lanes repeat the last point
+    X[v] = p.x();
+    Y[v] = p.y();
+    Z[v] = p.z();
+    B[v] = std::numeric_limits<double>::infinity();
+  }
+  const bool own_rows = list.v9.size() == 9 * K;
+  auto row_of = [&](std::size_t t) {
+    return own_rows ? &list.v9[9 * t] : row9(list.slot[t]);
+  };
+  thread_local ScratchVector<const double*> rows;
+  thread_local ScratchVector<unsigned char> need;
+  // Upper bound: the face with the lowest half-space bound at the points' centre.
+  thread_local ScratchVector<double> lower;
+  Eigen::Vector3d g = Eigen::Vector3d::Zero();
+  for (int v = 0; v < n; ++v) g += points[v];
+  g /= n;
+  if (box) g = box[0];
+  const std::size_t first = list.bounds(g, lower);
+  if (degenerate_[list.slot[first]]) {
+    for (int v = 0; v < 8; ++v) B[v] = tri_distance_sq(Eigen::Vector3d(X[v], Y[v], Z[v]), list.slot[first]);
+  } else {
+    const double* r0 = row_of(first);
+    min_distances8(X, Y, Z, &r0, 1, B);
+  }
+  for (int v = 0; v < 8; ++v) cut[v] = std::sqrt(B[v]) + tol;
+  // Faces whose half-space bound is below the cut at some point; the others cannot be nearer.
+  need.resize(K);
+  if (box) {
+    // The points' box coordinates s_v (p_v = g + Σ s_vk a_k) and a least-squares linear model of
+    // their cuts, made an upper bound by its largest misfit (any model is valid).
+    Eigen::Matrix3d M;
+    for (int k = 0; k < 3; ++k) M.col(k) = box[1 + k];
+    const Eigen::Matrix3d Minv = M.inverse();
+    double S[8][3], C = 0, W[3] = {0, 0, 0};
+    for (int v = 0; v < 8; ++v) {
+      const Eigen::Vector3d sv = Minv * (Eigen::Vector3d(X[v], Y[v], Z[v]) - g);
+      for (int k = 0; k < 3; ++k) {
+        S[v][k] = sv[k];
+        W[k] += cut[v] * sv[k] / 8;
+      }
+      C += cut[v] / 8;
+    }
+    double E = -std::numeric_limits<double>::infinity();
+    for (int v = 0; v < 8; ++v) E = std::max(E, cut[v] - (C + W[0] * S[v][0] + W[1] * S[v][1] + W[2] * S[v][2]));
+    const double F = C + E + tol;   // tol covers the rounding of the rearranged bounds
+    const double G[3] = {g.x(), g.y(), g.z()};
+    double H[9];
+    for (int k = 0; k < 3; ++k)
+      for (int d = 0; d < 3; ++d) H[3 * k + d] = box[1 + k][d];
+    needed_box(G, H, W, F, list.a.data(), list.ux.data(), list.uy.data(), list.uz.data(), K, need.data());
+  } else {
+    needed8(X, Y, Z, cut, list.a.data(), list.ux.data(), list.uy.data(), list.uz.data(), K, need.data());
+  }
+  rows.resize(K);
+  std::size_t m = 0, measured = 1;
+  need[first] = 0;
+  if (!any_degenerate_) {   // branch-free compaction
+    for (std::size_t t = 0; t < K; ++t) {
+      rows[m] = row_of(t);
+      m += need[t];
+    }
+    measured += m;
+  } else {
+    for (std::size_t t = 0; t < K; ++t) {
+      if (!need[t]) continue;
+      ++measured;
+      if (degenerate_[list.slot[t]]) {
+        for (int v = 0; v < 8; ++v)
+          B[v] = std::min(B[v], tri_distance_sq(Eigen::Vector3d(X[v], Y[v], Z[v]), list.slot[t]));
+        continue;
+      }
+      rows[m++] = row_of(t);
+    }
+  }
+  min_distances8(X, Y, Z, rows.data(), m, B);
+  for (int v = 0; v < n; ++v) out[v] = B[v];
+  if (evaluations) *evaluations += static_cast<long>(measured) * n;
+}
 
 double TriangleBvh::nearest_in_list(const Eigen::Vector3d& p, const CandidateList& list, const FaceSoA& faces,
                                     double tol, long* evaluations) const {
@@ -457,7 +634,7 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
   // Vertex rows (9 doubles) of the faces: the enclosing list's copies (in cache) or the tree's.
   const bool rows_from_list = from && from->v9.size() == 9 * from->size();
   auto row_of = [&](std::size_t t, int s) {
-    return rows_from_list ? &from->v9[9 * t] : &vert9_[9 * static_cast<std::size_t>(s)];
+    return rows_from_list ? &from->v9[9 * t] : row9(s);
   };
   const double* ref_row = nullptr;
   if (from) {
@@ -531,7 +708,7 @@ bool TriangleBvh::block_candidates(const Eigen::Vector3d& c, double r, int ref_f
   const double* v[9];
   for (int k = 0; k < 9; ++k) v[k] = faces.v[k].data();
   soa_distances(c, v, K, D, QX, QY, QZ);
-  for (std::size_t t = 0; t < K; ++t)
+  for (std::size_t t = 0; t < K && any_degenerate_; ++t)
     if (degenerate_[pending[t]]) {
       Eigen::Vector3d q;
       D[t] = tri_distance_sq(c, pending[t], &q);
