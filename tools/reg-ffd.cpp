@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
       "--output-field U.nii.gz --spacing 10 --levels 3 --report ffd.json");
   std::string fixed_path, moving_path, field_out, image_out, transform_out, init_path, mask_path;
   bool no_folding = false;
+  std::string normalise = "off";
   reg::FfdParams p;
   tool.app.add_option("--fixed", fixed_path, "Fixed (reference) image, NIfTI")->required();
   tool.app.add_option("--moving", moving_path, "Moving image, NIfTI")->required();
@@ -38,8 +39,13 @@ int main(int argc, char** argv) {
   similarity.add(tool.app, p);
   tool.app.add_option("--spacing", p.spacing_mm, "Final control-point spacing (mm)")->capture_default_str()->check(CLI::PositiveNumber);
   tool.app.add_option("--levels", p.levels, "Pyramid/lattice levels")->capture_default_str()->check(CLI::Range(1, 8));
-  tool.app.add_option("--bending", p.bending, "Bending-energy weight in mm² (default: by metric, nmi 300, ncc 10, ssd 3)")
+  tool.app.add_option("--bending", p.bending, "Bending-energy weight in mm² (default: by metric, nmi 300, ncc 10, ssd 3; normalised: 450)")
       ->check(CLI::NonNegativeNumber);
+  tool.app.add_option("--bending-coarsest", p.bending_coarsest, "Bending weight at the coarsest level (default: --bending; normalised: 600)")
+      ->check(CLI::NonNegativeNumber);
+  tool.app.add_option("--normalise-metric", normalise, "Divide the data term by its RMS gradient at the start of the coarsest level, so a bending weight means the same for every metric and pair (then default bending 450, coarsest 600)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"on", "off"}));
   tool.app.add_option("--linear-elastic", p.linear_elastic, "Linear-elastic weight")->capture_default_str()->check(CLI::NonNegativeNumber);
   tool.app.add_option("--log-jacobian", p.log_jacobian, "Log-Jacobian weight")->capture_default_str()->check(CLI::NonNegativeNumber);
   tool.app.add_option("--max-iterations", p.max_iterations, "CG iterations at the finest level (x2 per coarser level)")
@@ -58,6 +64,7 @@ int main(int argc, char** argv) {
     const reg::ImageF moving = reg::read_image(moving_path);
     similarity.apply(p);
     p.correct_folding = !no_folding;
+    p.normalise_metric = normalise == "on" ? reg::MetricNormalisation::On : reg::MetricNormalisation::Off;
     reg::FfdRegistration ffd(p);
     if (!init_path.empty()) ffd.initial(reg::read_transform(init_path));
     reg::Mask mask;

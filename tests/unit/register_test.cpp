@@ -361,6 +361,53 @@ TEST(FfdRegistration, RecoversASmoothDeformationMonoAndMultiModal) {
   }
 }
 
+TEST(FfdRegistration, NormalisedDataTermIsIndependentOfTheMetricScale) {
+  // With the data term normalised by its RMS gradient at the start, scaling the data term by 10
+  // (metric_weight; the same as a metric whose values are 10x larger) leaves the field unchanged;
+  // without normalisation the same scaling weakens the bending by 10 and changes the field.
+  FfdCase c(32, {2, 2, 2}, false);
+  FfdParams p;
+  p.metric = SimilarityMetric::SSD;
+  p.spacing_mm = 12;
+  p.levels = 2;
+  p.max_iterations = 20;
+  p.bending = 300;
+  auto field_diff = [&](const FfdResult& a, const FfdResult& b) {
+    double m = 0;
+    for (std::size_t i = 0; i < a.transform.coefficients().size(); ++i)
+      m = std::max(m, (a.transform.coefficients()[i] - b.transform.coefficients()[i]).norm());
+    return m;
+  };
+  p.normalise_metric = MetricNormalisation::On;
+  const auto a = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+  p.metric_weight = 10;
+  const auto b = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+  EXPECT_TRUE(a.report.details["normalise_metric"].get<bool>());
+  const double rms_a = a.report.details["data_gradient_rms"].get<double>();
+  const double rms_b = b.report.details["data_gradient_rms"].get<double>();
+  EXPECT_NEAR(rms_b / rms_a, 10.0, 1e-9);
+  EXPECT_NEAR(a.report.details["data_scale"].get<double>(), b.report.details["data_scale"].get<double>(), 1e-9 * a.report.details["data_scale"].get<double>());
+  EXPECT_LT(field_diff(a, b), 1e-4) << "normalised: mm";
+  EXPECT_LT(field_rmse(a.transform, c.g, c.amp, 10), 0.6 * rmse_zero(c.g, c.amp, 10));   // 1.13 of 2.25 mm
+  EXPECT_GT(a.report.details["jacobian_min"].get<double>(), 0);
+  // Off (the default): the scaling changes the balance, hence the field.
+  p.normalise_metric = MetricNormalisation::Off;
+  p.metric_weight = 1;
+  const auto d = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+  EXPECT_FALSE(d.report.details["normalise_metric"].get<bool>());
+  p.metric_weight = 10;
+  const auto e = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+  EXPECT_GT(field_diff(d, e), 1e-2) << "unnormalised: mm";
+  EXPECT_FALSE(ffd_normalises_metric(FfdParams{}));
+  FfdParams n;
+  n.normalise_metric = MetricNormalisation::On;
+  EXPECT_EQ(ffd_bending_weight(n), 450);
+  EXPECT_EQ(ffd_bending_coarsest_weight(n), 600);
+  EXPECT_EQ(ffd_bending_coarsest_weight(FfdParams{}), 300);
+  p.metric_weight = 0;
+  EXPECT_THROW(FfdRegistration(p).run(c.fixed, c.moving, null_progress()), Error);
+}
+
 TEST(FfdRegistration, AnisotropicVoxelsAndAnInitialAffine) {
   // 0.684 x 0.684 x 2.5 mm voxels, as breast MRI; moving = fixed content under an affine init.
   Geometry g;

@@ -171,11 +171,24 @@ struct Level {
 
 class LevelEnergy {
  public:
-  LevelEnergy(const Level& L, const detail::Metric& metric, const NodeOps& ops, const FfdParams& p)
-      : L_(L), metric_(metric), ops_(ops), p_(p) {}
+  // data_scale multiplies the data term and its gradient (fixed for the level: the objective stays
+  // one function for the line search); bending is this level's bending weight.
+  LevelEnergy(const Level& L, const detail::Metric& metric, const NodeOps& ops, const FfdParams& p, double data_scale,
+              double bending)
+      : L_(L), metric_(metric), ops_(ops), p_(p), data_scale_(data_scale), bending_(bending) {}
 
   double value(const std::vector<double>& x) { return evaluate(x, nullptr); }
   double value_grad(const std::vector<double>& x, std::vector<double>& g) { return evaluate(x, &g); }
+  // RMS over control points of the length of the (scaled) data term's gradient at x (per mm).
+  double data_gradient_rms(const std::vector<double>& x) {
+    std::vector<double> g;
+    data_only_ = true;
+    evaluate(x, &g);
+    data_only_ = false;
+    double s = 0;
+    for (double v : g) s += v * v;
+    return g.empty() ? 0.0 : std::sqrt(s / static_cast<double>(g.size() / 3));
+  }
   detail::MetricResult last_metric;
   double last_be = 0, last_le = 0, last_lj = 0;
 
@@ -189,7 +202,7 @@ class LevelEnergy {
     for (std::ptrdiff_t s = 0; s < static_cast<std::ptrdiff_t>(ns); ++s)
       pos_[s] = L_.base[s] + L_.R * u_[L_.samples.voxel[s]].cast<float>();
     last_metric = metric_.evaluate(L_.samples, pos_, grad ? &sg_ : nullptr);
-    double e = last_metric.value;
+    double e = data_scale_ * last_metric.value;
     if (!std::isfinite(e)) {
       if (grad) grad->assign(x.size(), 0.0);
       return e;
@@ -202,15 +215,19 @@ class LevelEnergy {
       const Eigen::Matrix3f Rt = L_.R.transpose();
 #pragma omp parallel for schedule(static)
       for (std::ptrdiff_t s = 0; s < static_cast<std::ptrdiff_t>(ns); ++s)
-        force_[L_.samples.voxel[s]] = (Rt * sg_[s]).cast<double>();
+        force_[L_.samples.voxel[s]] = data_scale_ * (Rt * sg_[s]).cast<double>();
       detail::analyze(L_.tables, force_, {0, 0, 0}, gc);
     }
-    if (p_.bending > 0) {
+    if (data_only_) {
+      if (grad) to_vector(gc, *grad);
+      return e;
+    }
+    if (bending_ > 0) {
       std::vector<Eigen::Vector3d> gb(grad ? c_.size() : 0, Eigen::Vector3d::Zero());
       last_be = bending_energy(ops_, c_, grad ? &gb : nullptr);
-      e += p_.bending * last_be;
+      e += bending_ * last_be;
       if (grad)
-        for (std::size_t q = 0; q < gc.size(); ++q) gc[q] += p_.bending * gb[q];
+        for (std::size_t q = 0; q < gc.size(); ++q) gc[q] += bending_ * gb[q];
     }
     if (p_.linear_elastic > 0) {
       std::vector<Eigen::Vector3d> gl(grad ? c_.size() : 0, Eigen::Vector3d::Zero());
@@ -278,6 +295,8 @@ class LevelEnergy {
   const detail::Metric& metric_;
   const NodeOps& ops_;
   const FfdParams& p_;
+  double data_scale_ = 1, bending_ = 0;
+  bool data_only_ = false;
   std::vector<Eigen::Vector3d> c_, u_, force_;
   std::vector<Eigen::Vector3f> pos_, sg_;
 };
@@ -379,14 +398,32 @@ int correct_folding(const Level& L, std::vector<Eigen::Vector3d>& c, double floo
 
 }  // namespace
 
+bool ffd_normalises_metric(const FfdParams& p) { return p.normalise_metric == MetricNormalisation::On; }
+
+// Defaults of the normalised data term (RMS gradient kReferenceGradient per control point at
+// the start): one weight for every metric and pair, the best of a sweep on the analytic phantom
+// pairs, seeds 1-3 (docs/register.md, session 4b).
+// The normalised data term's RMS gradient per control point (mm⁻¹): of the order of the
+// mono-modal phantom NMI's (2.2e-4; multi-modal 0.7e-4), so the weights stay in the range of
+// the unnormalised NMI ones.
+constexpr double kReferenceGradient = 1e-4;
+constexpr double kNormalisedBending = 450, kNormalisedBendingCoarsest = 600;
+
 double ffd_bending_weight(const FfdParams& p) {
   if (p.bending >= 0) return p.bending;
+  if (ffd_normalises_metric(p)) return kNormalisedBending;
   switch (p.metric) {
     case SimilarityMetric::NMI: return 300;
     case SimilarityMetric::NCC: return 10;
     case SimilarityMetric::SSD: return 3;
   }
   return 300;
+}
+
+double ffd_bending_coarsest_weight(const FfdParams& p) {
+  if (p.bending_coarsest >= 0) return p.bending_coarsest;
+  if (p.bending < 0 && ffd_normalises_metric(p)) return kNormalisedBendingCoarsest;
+  return ffd_bending_weight(p);
 }
 
 double ffd_finest_tolerance(const FfdParams& p) {
@@ -413,10 +450,13 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   Timer timer;
   FfdParams p = params_;
   p.bending = ffd_bending_weight(params_);
+  p.bending_coarsest = ffd_bending_coarsest_weight(params_);
+  const bool normalise = ffd_normalises_metric(params_);
   p.finest_tolerance = ffd_finest_tolerance(params_);
   require(p.spacing_mm > 0 && std::isfinite(p.spacing_mm), "ffd: --spacing must be positive");
   require(p.max_iterations >= 0, "ffd: max_iterations must be >= 0");
   require(p.bending >= 0 && p.linear_elastic >= 0 && p.log_jacobian >= 0, "ffd: penalty weights must be >= 0");
+  require(p.metric_weight > 0 && std::isfinite(p.metric_weight), "ffd: metric_weight must be positive");
   const detail::PairSetup setup = detail::PairSetup::from(p);
   const detail::PreparedPair pair = detail::prepare_pair(fixed_in, moving_in, mask_ ? &*mask_ : nullptr, setup, "ffd");
   const Mask* mp = pair.mask_ptr();
@@ -437,6 +477,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   nlohmann::json level_details = nlohmann::json::array();
   double work_total = 0, work_done = 0;
   for (int l = 0; l < levels; ++l) work_total += static_cast<double>(fpyr[l].voxels.size()) * (1 << (levels - 1 - l));
+  // Data-term scale: metric_weight, or (normalised) 1 / RMS gradient at the coarsest level's start.
+  double data_scale = p.metric_weight, data_gradient_rms = 0;
 
   for (int l = 0; l < levels; ++l) {
     Timer level_timer;
@@ -473,9 +515,17 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     }
 
     NodeOps ops(transform.lattice());
-    LevelEnergy energy(L, metric, ops, p);
     std::vector<double> x;
     to_vector(transform.coefficients(), x);
+    if (l == 0 && normalise) {
+      LevelEnergy probe(L, metric, ops, p, p.metric_weight, 0);
+      data_gradient_rms = probe.data_gradient_rms(x);
+      if (data_gradient_rms > 0 && std::isfinite(data_gradient_rms))
+        data_scale = p.metric_weight * kReferenceGradient / data_gradient_rms;
+      else if (std::isfinite(data_gradient_rms))
+        progress.message("ffd: zero data-term gradient at the start; the data term is not normalised");
+    }
+    LevelEnergy energy(L, metric, ops, p, data_scale, l == 0 ? p.bending_coarsest : p.bending);
     const double e0 = energy.value(x);
     const auto m0 = energy.last_metric;
     detail::require_overlap(m0, ns, "ffd");
@@ -522,6 +572,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                {"control_spacing_mm", transform.lattice().spacing[0]},
                {"control_points", transform.lattice().voxel_count()},
                {"bending", energy.last_be},
+               {"bending_weight", l == 0 ? p.bending_coarsest : p.bending},
                {"jacobian_min", before.min},
                {"folded_voxels", before.folded},
                {"folding_correction_iterations", corr_it},
@@ -551,6 +602,11 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"bins", p.bins},
                  {"interpolation", interpolation_name(p.interpolation)},
                  {"bending", p.bending},
+                 {"bending_coarsest", p.bending_coarsest},
+                 {"normalise_metric", normalise},
+                 {"metric_weight", p.metric_weight},
+                 {"data_scale", data_scale},
+                 {"data_gradient_rms", data_gradient_rms},
                  {"linear_elastic", p.linear_elastic},
                  {"log_jacobian", p.log_jacobian},
                  {"max_iterations", p.max_iterations},

@@ -32,6 +32,9 @@ namespace reg {
 
 // SimilarityMetric (NMI, SSD, NCC): reg/register/similarity_metric.hpp
 
+// Normalisation of the data term (session 4b; off by default, docs/register.md).
+enum class MetricNormalisation { Off, On };
+
 struct FfdParams {
   SimilarityMetric metric = SimilarityMetric::NMI;
   double spacing_mm = 10;        // final control-point spacing (mm, isotropic)
@@ -43,6 +46,19 @@ struct FfdParams {
   // Bending-energy weight in mm² (BE is in mm⁻²); < 0 picks the metric's default, tuned on the
   // phantom (tests/bench/ffd.sh): NMI 300, NCC 10, SSD 3 (the metrics' scales differ).
   double bending = -1;
+  // Data-term normalisation: when on, the data term (−NMI, SSD/σ², −NCC) and its gradient are
+  // divided by the RMS over control points of its gradient (per mm) at the start of the coarsest
+  // level (the initial transform), held fixed for the whole run, so that a bending weight means
+  // the same thing for every pair and metric (the multi-modal NMI gradient is ~4x weaker than the
+  // mono-modal one on the phantom); the data gradient is rescaled to an RMS of 1e-4 mm⁻¹ per
+  // control point, so the weights stay in the range of the unnormalised NMI ones. Off by
+  // default: on the analytic phantom pairs no normalised weights beat the unnormalised default
+  // on held-out seeds (docs/register.md, session 4b). Default weights when on: bending 450,
+  // coarsest level 600 (any metric).
+  MetricNormalisation normalise_metric = MetricNormalisation::Off;
+  // Bending weight at the coarsest level; < 0: `bending` (normalised and bending < 0: 600).
+  double bending_coarsest = -1;
+  double metric_weight = 1;      // weight of the data term (no effect when normalised: the scale absorbs it)
   double linear_elastic = 0;     // linear-elastic weight
   double log_jacobian = 0;       // log-Jacobian weight
   int max_iterations = 150;      // CG iterations at the finest level; ×2 per coarser level
@@ -66,8 +82,12 @@ struct FfdResult {
   Report report;                 // details: per level metric, iterations, time; Jacobian min, folded fraction
 };
 
+// Whether run() normalises the data term (normalise_metric).
+bool ffd_normalises_metric(const FfdParams& p);
 // The bending weight run() uses: p.bending, or the metric's default when p.bending < 0.
 double ffd_bending_weight(const FfdParams& p);
+// The coarsest level's bending weight run() uses: p.bending_coarsest, or the default when < 0.
+double ffd_bending_coarsest_weight(const FfdParams& p);
 // The finest level's tolerance run() uses: p.finest_tolerance, or the metric's default when < 0.
 double ffd_finest_tolerance(const FfdParams& p);
 
