@@ -11,6 +11,8 @@
 // its own noise. The session-3 pair (fixed = the noisy prone image resampled by cubic B-spline:
 // the truth is an exact mono-modal optimum; moving = g of the rendered noisy image) is measured
 // by tests/bench/ffd.sh (rows *-resample; 0.086 / 0.167 mm with these defaults).
+// Both FFD runs use FfdParams{} = the reg-ffd defaults the bench runs (data-term normalisation
+// off: session 4b measured it no better over phantom seeds 1-5, docs/register.md).
 #include <gtest/gtest.h>
 
 #include <cmath>
