@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdint>
 #include <numeric>
 #include <limits>
 #include <tuple>
@@ -40,22 +41,23 @@ struct EdgeCounts {
 };
 
 EdgeCounts count_edges(const TriangleMesh& mesh) {
-  // (min, max, +1 if traversed min->max else -1), sorted: balanced edges sum to zero.
-  std::vector<std::tuple<int, int, int>> e;
+  // Keys (min, max, direction) packed in 64 bits (vertex indices < 2^31), sorted: each undirected
+  // edge is one run, balanced when both directions occur equally often.
+  std::vector<std::uint64_t> e;
   e.reserve(3 * mesh.faces.size());
   for (const auto& t : mesh.faces)
     for (int k = 0; k < 3; ++k) {
       const int a = t[k], b = t[(k + 1) % 3];
       if (a == b) continue;  // a collapsed edge of a degenerate face bounds nothing
-      e.emplace_back(std::min(a, b), std::max(a, b), a < b ? 1 : -1);
+      const std::uint64_t lo = static_cast<std::uint64_t>(std::min(a, b)), hi = static_cast<std::uint64_t>(std::max(a, b));
+      e.push_back((((lo << 32) | hi) << 1) | (a < b ? 1u : 0u));
     }
   std::sort(e.begin(), e.end());
   EdgeCounts c;
   for (std::size_t s = 0; s < e.size();) {
     std::size_t t = s;
-    int balance = 0;
-    while (t < e.size() && std::get<0>(e[t]) == std::get<0>(e[s]) && std::get<1>(e[t]) == std::get<1>(e[s]))
-      balance += std::get<2>(e[t++]);
+    long balance = 0;
+    while (t < e.size() && (e[t] >> 1) == (e[s] >> 1)) balance += (e[t++] & 1) ? 1 : -1;
     ++c.edges;
     if (balance != 0) ++c.unbalanced;
     if ((t - s) % 2 == 1) ++c.odd;
