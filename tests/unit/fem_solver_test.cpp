@@ -296,6 +296,18 @@ TEST(FemSolver, ResultsDoNotDependOnThreadCount) {
   omp_set_num_threads(saved);
   ASSERT_TRUE(a.converged && b.converged);
   EXPECT_EQ((a.u - b.u).cwiseAbs().maxCoeff(), 0.0);
+  // The trust region and the stabilised element too.
+  FeModel s = gravity_box(ElementType::Tet4LockingFree, 100, 5000, 3);
+  s.pressure_stabilisation = 5;
+  SolverParams p;
+  p.trust_region = TrustRegionMode::Always;
+  omp_set_num_threads(1);
+  const SolveResult c = solve(s, p, reg::null_progress());
+  omp_set_num_threads(2);
+  const SolveResult d = solve(s, p, reg::null_progress());
+  omp_set_num_threads(saved);
+  ASSERT_TRUE(c.converged && d.converged);
+  EXPECT_EQ((c.u - d.u).cwiseAbs().maxCoeff(), 0.0);
 }
 
 TEST(FemSolver, NewtonAndBfgsAgree) {
