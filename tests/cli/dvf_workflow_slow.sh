@@ -32,9 +32,20 @@ for _ in $(seq 1 1800); do
 done
 kill -KILL -- "-$pid" 2>/dev/null || true
 wait "$pid" 2>/dev/null || true
-before=$(find run/records -name '*.h5' | sort)
-echo "killed with $(echo "$before" | grep -c h5) records"
-[[ $(echo "$before" | grep -c h5) -ge 3 ]] || { tail -30 run1.log; exit 1; }
+records=$(find run/records -name '*.h5' | sort)
+echo "killed with $(echo "$records" | grep -c h5) records"
+[[ $(echo "$records" | grep -c h5) -ge 3 ]] || { tail -30 run1.log; exit 1; }
+# A record can exist while Snakemake still marks its job incomplete: the kill fell between the
+# record's atomic rename and Snakemake's bookkeeping. Snakemake redoes such a job, which is right
+# (it cannot know the job had finished); only the records it counts as finished must stay.
+# Its marker is .snakemake/incomplete/<urlsafe base64 of the output path> (Snakemake 7).
+before=""
+for f in $records; do
+  id=$(printf '%s' "${f#run/}" | base64 -w0 | tr '+/' '-_')
+  [[ -e "run/.snakemake/incomplete/$id" ]] && { echo "$f: its job was still marked incomplete"; continue; }
+  before+="$f"$'\n'
+done
+[[ $(echo "$before" | grep -c h5) -ge 1 ]] || { echo "no finished record at the kill"; exit 1; }
 declare -A stamp
 for f in $before; do stamp[$f]=$(stat -c '%i %Y' "$f"); done
 # 3. Rerun (after a hard kill Snakemake's lock stays: --unlock first, as its message says).
