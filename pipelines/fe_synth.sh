@@ -18,7 +18,8 @@
 #   fe_synth.sh case GEOM OUT_DIR MU SKIN_RATIO TILT BOUNDARY SLIDE
 #       one scene: fem-solve → fem-warp (forward field on the prone grid) → supine skin
 #       (reg-warp), supine landmarks (nipple, tumour, sternal, base points, glands),
-#       supine tissue mask; case.json records the parameters and the solver report. Written in
+#       supine tissue mask; case.json records the parameters and the solver report. A solution
+#       with an element below min det F $REGFEM_MIN_ELEMENT_J (default 0.05) is refused. Written in
 #       OUT_DIR.tmp and renamed at the end, so a case directory exists whole or not at all.
 #   fe_synth.sh knownwarp-case GEOM OUT_DIR AMPLITUDE WARP_SEED
 #       a cheap stand-in for FE (tests, throughput): the same prone phantom under reg-phantom's
@@ -36,6 +37,12 @@
 source "$(dirname "${BASH_SOURCE[0]}")/lib/common.bash" fe_synth
 number() { [[ "$2" =~ ^-?[0-9]+([.][0-9]*)?([eE][-+]?[0-9]+)?$ ]] || die "$1 '$2' is not a number"; }
 THREADS="${REGFEM_THREADS:-1}"
+# A converged FE solution is refused as truth when an element has lost most of its volume
+# (min det F below this): nearly incompressible tissue under gravity does not do that; the
+# averaged-pressure tet's volumetric mode does (docs/fem.md). The kept cases of the session-3
+# sweep reach 0.08–0.52; the μ 112 Pa case that only converges with the trust region, 0.03.
+MIN_ELEMENT_J="${REGFEM_MIN_ELEMENT_J:-0.05}"
+number REGFEM_MIN_ELEMENT_J "$MIN_ELEMENT_J"
 
 cmd_geometry() {
   local out="$1"; shift
@@ -139,7 +146,12 @@ cmd_case() {
   local t0=$SECONDS
   cmd_scene "$geom" "$mu" "$skin" "$tilt" "$boundary" "$slide" "$tmp" > "$tmp/scene.json"
   T fem-solve --quiet --threads "$THREADS" "$tmp/scene.json" --report "$tmp/fem_solve.json"
-  local t1=$SECONDS
+  local t1=$SECONDS minj
+  minj=$("$PY" -c 'import json, sys; print(json.load(open(sys.argv[1]))["details"]["min_element_j"])' "$tmp/fem_solve.json")
+  if awk -v j="$minj" -v t="$MIN_ELEMENT_J" 'BEGIN { exit !(j < t) }'; then
+    rm -rf "$tmp"
+    die "$out: the FE solution has a collapsed element (min det F $minj < $MIN_ELEMENT_J, REGFEM_MIN_ELEMENT_J): not used as truth"
+  fi
   # Forward field on the prone image grid: prone point p → p + u(p); 0 outside the mesh.
   T fem-warp --quiet --mesh "$tmp/u.vtu" --prone-grid "$geom/phantom/prone.nii.gz" --output-forward "$tmp/u_prone.nii.gz" \
     --outside nearest --supine-grid "$geom/phantom/prone.nii.gz" --labels "$geom/phantom/prone_labels.nii.gz" \

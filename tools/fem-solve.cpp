@@ -22,9 +22,12 @@ namespace {
 // element, region, J, the mean nodal J-bar of its corners (volume-weighted average of the
 // element J over each corner's same-material patch, as tet4-locking-free integrates the
 // volumetric energy), reference min dihedral angle, volume, boundary faces, constrained dofs.
-void print_weakest(const fem::FeModel& model, const Eigen::VectorXd& u, int count) {
+// det F of each element's corner tet at u (J) and its reference volume in mm³ (V).
+void corner_jacobians(const fem::FeModel& model, const Eigen::VectorXd& u, std::vector<double>& J,
+                      std::vector<double>& V) {
   const std::size_t ne = model.element_count();
-  std::vector<double> J(ne), V(ne);
+  J.assign(ne, 0.0);
+  V.assign(ne, 0.0);
   for (std::size_t e = 0; e < ne; ++e) {
     Eigen::Matrix3d D, d;
     for (int k = 0; k < 3; ++k) {
@@ -35,6 +38,12 @@ void print_weakest(const fem::FeModel& model, const Eigen::VectorXd& u, int coun
     V[e] = D.determinant() / 6.0;
     J[e] = d.determinant() / D.determinant();
   }
+}
+
+void print_weakest(const fem::FeModel& model, const Eigen::VectorXd& u, int count) {
+  const std::size_t ne = model.element_count();
+  std::vector<double> J, V;
+  corner_jacobians(model, u, J, V);
   std::map<std::pair<int, int>, std::pair<double, double>> patch;  // (node, material) -> (ΣVJ, ΣV)
   std::map<std::array<int, 3>, int> faces;
   for (std::size_t e = 0; e < ne; ++e)
@@ -116,6 +125,13 @@ int main(int argc, char** argv) {
     if (weakest > 0) print_weakest(model, result.u, weakest);
     nlohmann::json report = result.report.to_json();
     report["scene"] = scene_path;
+    {
+      // The smallest element volume ratio: tissue under gravity is nearly incompressible, so a
+      // value near 0 flags a collapsed element (docs/fem.md), which callers may refuse as truth.
+      std::vector<double> J, V;
+      corner_jacobians(model, result.u, J, V);
+      if (!J.empty()) report["details"]["min_element_j"] = *std::min_element(J.begin(), J.end());
+    }
     if (!result.converged) {
       tool.report(report);
       reg::fail_file(scene_path, result.failure);
