@@ -307,9 +307,10 @@ TEST(MeshSdf, TorusExactAndSigned) {
   }
 }
 
-TEST(MeshSdf, TwoSpheresPointOneMillimetreApart) {
-  // Radius 4 mm spheres with a 0.1 mm gap, 1 mm voxels: one voxel plane runs through the gap.
-  // Faceted spheres: place them so their extreme vertices are exactly 0.1 mm apart.
+// Radius 4 mm spheres with a 0.1 mm gap on a 1 mm grid: one voxel plane runs through the gap.
+// Faceted spheres, placed so that their extreme vertices are exactly 0.1 mm apart.
+namespace {
+std::pair<TriangleMesh, Geometry> two_spheres_a_tenth_apart() {
   double ext = 0;
   for (const auto& v : make_icosphere(4, 3).vertices) ext = std::max(ext, v.x());
   TriangleMesh m = make_icosphere(4, 3, Vector3d(-ext - 0.05, 0.2, 0.3));
@@ -320,6 +321,12 @@ TEST(MeshSdf, TwoSpheresPointOneMillimetreApart) {
   Geometry g;
   g.size = {21, 11, 11};
   g.origin = Vector3d(-10, -5, -5);
+  return {m, g};
+}
+}  // namespace
+
+TEST(MeshSdf, TwoSpheresPointOneMillimetreApart) {
+  const auto [m, g] = two_spheres_a_tenth_apart();
   for (SignMethod s : {SignMethod::Winding, SignMethod::Parity}) {
     MeshSdfParams p;
     p.sign = s;
@@ -384,19 +391,7 @@ TEST(MeshSdf, MeshWithHoleDuplicatedFacesAndSelfIntersection) {
 TEST(MeshSdf, SignPropagationMatchesWindingEverywhere) {
   std::vector<std::pair<TriangleMesh, Geometry>> cases;
   cases.emplace_back(make_box(Vector3d(2, 2, 2), Vector3d(8, 8, 8)), cube_grid(11, 1.0, Vector3d(0, 0, 0)));
-  {
-    double ext = 0;
-    for (const auto& v : make_icosphere(4, 3).vertices) ext = std::max(ext, v.x());
-    TriangleMesh m = make_icosphere(4, 3, Vector3d(-ext - 0.05, 0.2, 0.3));
-    const TriangleMesh b = make_icosphere(4, 3, Vector3d(ext + 0.05, 0.2, 0.3));
-    const int off = static_cast<int>(m.vertices.size());
-    m.vertices.insert(m.vertices.end(), b.vertices.begin(), b.vertices.end());
-    for (const auto& f : b.faces) m.faces.emplace_back(f[0] + off, f[1] + off, f[2] + off);
-    Geometry g;
-    g.size = {21, 11, 11};
-    g.origin = Vector3d(-10, -5, -5);
-    cases.emplace_back(m, g);
-  }
+  cases.push_back(two_spheres_a_tenth_apart());
   {
     TriangleMesh two = make_icosphere(4, 2, Vector3d(-1.5, 0, 0));
     const TriangleMesh other = make_icosphere(4, 2, Vector3d(1.5, 0, 0));
