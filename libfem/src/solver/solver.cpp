@@ -70,13 +70,6 @@ std::string num(double v) {
   return s.str();
 }
 
-// Failures a globalisation can help with (not inverted input, not a singular tangent at u = 0).
-bool ok_for_trust(const std::string& why) {
-  return why.find("no convergence") != std::string::npos || why.find("line-search") != std::string::npos ||
-         why.find("descent") != std::string::npos || why.find("diverged") != std::string::npos ||
-         why.find("inverted") != std::string::npos || why.find("positive definite") != std::string::npos;
-}
-
 double max_nodal(const Eigen::VectorXd& v) {
   double m = 0;
   for (Eigen::Index i = 0; i + 2 < v.size(); i += 3) m = std::max(m, v.segment<3>(i).norm());
@@ -602,9 +595,9 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
       rec.note = why;
       res.steps.push_back(rec);
       ++cutbacks;
-      // Auto: a step the line search could not converge is retried (smaller) with the trust region,
-      // and the rest of the solve keeps it.
-      if (krylov && params.trust_region == TrustRegionMode::Auto && !trust && ok_for_trust(why)) trust = true;
+      // Auto: a step the line search could not converge, for whatever reason, is retried (smaller)
+      // with the trust region, and the rest of the solve keeps it.
+      if (krylov && params.trust_region == TrustRegionMode::Auto) trust = true;
       progress.message("load factor " + num(lt) + ": " + why + "; cutting the step back (" +
                        num(step_timer.seconds()) + " s)");
       dl *= 0.5;

@@ -400,13 +400,12 @@ int correct_folding(const Level& L, std::vector<Eigen::Vector3d>& c, double floo
 
 bool ffd_normalises_metric(const FfdParams& p) { return p.normalise_metric == MetricNormalisation::On; }
 
-// Defaults of the normalised data term (RMS gradient kReferenceGradient per control point at
-// the start): one weight for every metric and pair, the best of a sweep on the analytic phantom
-// pairs, seeds 1-3 (docs/register.md, session 4b).
-// The normalised data term's RMS gradient per control point (mm⁻¹): of the order of the
-// mono-modal phantom NMI's (2.2e-4; multi-modal 0.7e-4), so the weights stay in the range of
-// the unnormalised NMI ones.
+// The normalised data term's RMS gradient per control point at the start (mm⁻¹): of the order
+// of the mono-modal phantom NMI's (2.2e-4; multi-modal 0.7e-4), so the weights stay in the
+// range of the unnormalised NMI ones.
 constexpr double kReferenceGradient = 1e-4;
+// Bending weights of the normalised data term: one pair for every metric and image pair, the
+// best of a sweep on the analytic phantom pairs, seeds 1-3 (docs/register.md, session 4b).
 constexpr double kNormalisedBending = 450, kNormalisedBendingCoarsest = 600;
 
 double ffd_bending_weight(const FfdParams& p) {
