@@ -56,6 +56,10 @@ int main(int argc, char** argv) {
   tool.app.add_option("--sampling", p.sampling, "Fraction (0,1] of fixed voxels used")->capture_default_str()->check(CLI::Range(1e-6, 1.0));
   tool.app.add_option("--max-samples", p.max_samples, "Cap on fixed samples per level (0: no cap)")->capture_default_str();
   tool.app.add_flag("--no-folding-correction", no_folding, "Report folding but do not correct it");
+  tool.app.add_option("--image-levels", p.image_levels,
+                      "Image pyramid levels (<= --levels; the coarsest lattice levels share the coarsest image; 0: = --levels)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 8));
   return tool.run(argc, argv, [&] {
     reg::require_writable(field_out);
     if (!image_out.empty()) reg::require_writable(image_out);

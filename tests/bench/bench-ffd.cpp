@@ -2,7 +2,7 @@
 // tool's displacement field against it (so regfem, elastix and plastimatch are scored alike).
 //
 //   bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N] [--noise SIGMA]
-//                         [--render analytic|resample]
+//                         [--render analytic|resample] [--remap NAME] [--no-partial-volume]
 //       writes DIR/fixed.nii.gz (the phantom under a known prone→supine-like warp),
 //       DIR/moving.nii.gz (the prone phantom; with --multimodal in a second, non-monotonic
 //       contrast g(v) = (v − 450)²/200 of the T2-like signal v),
@@ -13,6 +13,9 @@
 //       partial-volume average and before its own noise. --render resample: the session-3 pair
 //       (fixed = the noisy prone image resampled by cubic B-spline; multimodal moving = g of
 //       the noisy, partial-volume averaged prone image);
+//       --remap (analytic multimodal only; diagnostics): quadratic (default, g above), invert
+//       (1000 − v), quadratic-body (g, but the background kept at 0), identity (v);
+//       --no-partial-volume: one sub-sample per voxel (no tissue mixtures) in both images;
 //       DIR/u_true.nii.gz (F(x) = M(x + u_true(x)), mm RAS+), DIR/breast.nii.gz (the
 //       evaluation mask: breast tissue of the fixed image) and DIR/body.nii.gz.
 //   bench-ffd evaluate DIR FIELD [--lps]
@@ -22,6 +25,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -35,9 +39,23 @@ namespace {
 
 double remap(double v) { return (v - 450.0) * (v - 450.0) / 200.0; }  // non-monotonic second contrast
 
+// Diagnostic variants of the second contrast (--remap; docs/register.md, session 5): the default
+// quadratic g; "invert" 1000 − v (monotone, bright background like g); "quadratic-body" g inside
+// the body, the background (signal 0) kept at 0; "identity" v itself (the mono-modal contrast
+// with the multimodal noise stream).
+std::function<double(double)> remap_named(const std::string& name) {
+  if (name == "quadratic") return remap;
+  if (name == "invert") return [](double v) { return 1000.0 - v; };
+  if (name == "quadratic-body") return [](double v) { return v <= 0 ? 0.0 : remap(v); };
+  if (name == "identity") return [](double v) { return v; };
+  if (name == "quadratic-lung-dark") return [](double v) { return v <= 30 ? remap(0) : remap(v); };
+  reg::fail("--remap: unknown contrast '" + name + "' (quadratic, invert, quadratic-body, identity)");
+}
+
 int prepare(const std::string& dir, double voxel, double amplitude, bool multimodal, int seed, double noise,
-            reg::WarpRender render) {
+            reg::WarpRender render, const std::string& remap_name, bool partial_volume) {
   reg::BreastPhantomParams pp;
+  pp.partial_volume = partial_volume;
   pp.voxel_size_mm = {voxel, voxel, 2.5};
   pp.seed = static_cast<std::uint64_t>(seed);
   pp.noise_sigma = noise;
@@ -54,7 +72,7 @@ int prepare(const std::string& dir, double voxel, double amplitude, bool multimo
     for (float& v : moving.voxels) v = static_cast<float>(remap(v));
   } else if (multimodal) {
     reg::PhantomRenderOptions mo;
-    mo.contrast = remap;
+    mo.contrast = remap_named(remap_name);
     mo.noise_stream = 2;   // the fixed image has stream 1, the mono-modal moving image 0
     moving = reg::render_phantom_image(model, ph.image.geometry, mo, reg::null_progress());
   }
@@ -106,7 +124,8 @@ int main(int argc, char** argv) {
   try {
     if (argc >= 3 && std::string(argv[1]) == "prepare") {
       double voxel = 1.368, amplitude = 10;
-      bool multimodal = false;
+      bool multimodal = false, partial_volume = true;
+      std::string remap_name = "quadratic";
       int seed = 1;
       reg::WarpRender render = reg::WarpRender::Analytic;
       double noise = reg::BreastPhantomParams{}.noise_sigma;
@@ -118,14 +137,17 @@ int main(int argc, char** argv) {
         else if (a == "--noise" && i + 1 < argc) noise = std::atof(argv[++i]);
         else if (a == "--multimodal") multimodal = true;
         else if (a == "--render" && i + 1 < argc) render = reg::parse_warp_render(argv[++i]);
+        else if (a == "--remap" && i + 1 < argc) remap_name = argv[++i];
+        else if (a == "--no-partial-volume") partial_volume = false;
         else reg::fail("unknown option " + a);
       }
-      return prepare(argv[2], voxel, amplitude, multimodal, seed, noise, render);
+      return prepare(argv[2], voxel, amplitude, multimodal, seed, noise, render, remap_name, partial_volume);
     }
     if (argc >= 4 && std::string(argv[1]) == "evaluate")
       return evaluate(argv[2], argv[3], argc > 4 && std::string(argv[4]) == "--lps");
     std::fprintf(stderr, "usage: bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N] [--noise SIGMA]\n"
-                         "                         [--render analytic|resample]\n"
+                         "                         [--render analytic|resample] [--remap quadratic|invert|quadratic-body|identity]\n"
+                         "                         [--no-partial-volume]\n"
                          "       bench-ffd evaluate DIR FIELD [--lps]\n");
     return 2;
   } catch (const std::exception& e) {

@@ -459,6 +459,42 @@ TEST(FfdRegistration, ResultsDoNotDependOnTheThreadCount) {
   EXPECT_EQ(a.report.iterations, b.report.iterations);
 }
 
+// image_levels (session 5): the coarse lattice levels share the coarsest image of a shorter
+// pyramid. image_levels = levels is the default run, bit for bit; image_levels 1 runs both lattice
+// levels on the full-resolution image (its grid in the report), still recovers the deformation.
+TEST(FfdRegistration, ImageLevelsDecoupleThePyramidFromTheLattice) {
+  FfdCase c(32, {2, 2, 2}, false);
+  FfdParams p;
+  p.spacing_mm = 10;
+  p.levels = 2;
+  p.max_iterations = 10;
+  const auto a = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+  FfdParams same = p;
+  same.image_levels = 2;
+  const auto b = FfdRegistration(same).run(c.fixed, c.moving, null_progress());
+  ASSERT_EQ(a.transform.coefficients().size(), b.transform.coefficients().size());
+  for (std::size_t i = 0; i < a.transform.coefficients().size(); ++i)
+    ASSERT_EQ(a.transform.coefficients()[i], b.transform.coefficients()[i]) << "node " << i;
+  EXPECT_EQ(a.report.details["image_levels"].get<int>(), 2);
+  EXPECT_EQ(a.report.details["levels"][0]["grid"][0].get<int>(), 16);
+  FfdParams one = p;
+  one.image_levels = 1;
+  const auto r = FfdRegistration(one).run(c.fixed, c.moving, null_progress());
+  const auto& lv = r.report.details["levels"];
+  ASSERT_EQ(lv.size(), 2u);
+  EXPECT_EQ(r.report.details["image_levels"].get<int>(), 1);
+  EXPECT_EQ(r.report.details["pyramid_levels"].get<int>(), 2);
+  for (int l = 0; l < 2; ++l) EXPECT_EQ(lv[l]["grid"][0].get<int>(), 32) << "level " << l;
+  EXPECT_DOUBLE_EQ(lv[0]["control_spacing_mm"].get<double>(), 20);
+  EXPECT_DOUBLE_EQ(lv[1]["control_spacing_mm"].get<double>(), 10);
+  const double before = rmse_zero(c.g, c.amp, 12), after = field_rmse(r.transform, c.g, c.amp, 12);
+  EXPECT_LT(after, 0.2 * before) << "before " << before << " after " << after;
+  FfdParams bad = p;
+  bad.levels = 9;
+  bad.image_levels = 2;
+  EXPECT_THROW(FfdRegistration(bad).run(c.fixed, c.moving, null_progress()), Error);
+}
+
 TEST(FfdRegistration, ExtremesGiveClearErrors) {
   FfdCase c(24, {2, 2, 2}, false);
   FfdParams p;

@@ -453,15 +453,21 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   const bool normalise = ffd_normalises_metric(params_);
   p.finest_tolerance = ffd_finest_tolerance(params_);
   require(p.spacing_mm > 0 && std::isfinite(p.spacing_mm), "ffd: --spacing must be positive");
+  require(p.levels >= 1 && p.levels <= 8, "ffd: levels must be in 1..8");
   require(p.max_iterations >= 0, "ffd: max_iterations must be >= 0");
   require(p.bending >= 0 && p.linear_elastic >= 0 && p.log_jacobian >= 0, "ffd: penalty weights must be >= 0");
   require(p.metric_weight > 0 && std::isfinite(p.metric_weight), "ffd: metric_weight must be positive");
-  const detail::PairSetup setup = detail::PairSetup::from(p);
+  detail::PairSetup setup = detail::PairSetup::from(p);
+  if (p.image_levels > 0) setup.levels = std::min(p.levels, p.image_levels);
   const detail::PreparedPair pair = detail::prepare_pair(fixed_in, moving_in, mask_ ? &*mask_ : nullptr, setup, "ffd");
   const Mask* mp = pair.mask_ptr();
   const auto& fpyr = pair.fixed;
   const auto& mpyr = pair.moving;
-  const int levels = pair.levels;
+  // Lattice levels: the pyramid's (fewer than asked for small images) plus the coarse lattice
+  // levels that share its coarsest image (image_levels); lattice level l runs on image level img(l).
+  const int shared = p.levels - setup.levels;
+  const int levels = pair.levels + shared;
+  auto img = [&](int l) { return static_cast<std::size_t>(std::max(0, l - shared)); };
   const detail::Metric& metric = pair.metric;
   const bool nmi = p.metric == SimilarityMetric::NMI;
 
@@ -475,21 +481,21 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   rep.converged = true;
   nlohmann::json level_details = nlohmann::json::array();
   double work_total = 0, work_done = 0;
-  for (int l = 0; l < levels; ++l) work_total += static_cast<double>(fpyr[l].voxels.size()) * (1 << (levels - 1 - l));
+  for (int l = 0; l < levels; ++l) work_total += static_cast<double>(fpyr[img(l)].voxels.size()) * (1 << (levels - 1 - l));
   // Data-term scale: metric_weight, or (normalised) 1 / RMS gradient at the coarsest level's start.
   double data_scale = p.metric_weight, data_gradient_rms = 0;
 
   for (int l = 0; l < levels; ++l) {
     Timer level_timer;
     if (l > 0) transform = transform.refined();
-    const ImageF& F = fpyr[l];
-    const ImageF& M = mpyr[l];
+    const ImageF& F = fpyr[img(l)];
+    const ImageF& M = mpyr[img(l)];
     Level L;
     L.grid = F.geometry;
     L.D = F.geometry.direction;
     L.tables = detail::make_tables(F.geometry, transform.lattice());
     // Samples: every mask voxel, or a deterministic subsample (sampling, max_samples).
-    L.samples = detail::level_samples(pair, l, p.sampling, p.max_samples, "ffd");
+    L.samples = detail::level_samples(pair, static_cast<int>(img(l)), p.sampling, p.max_samples, "ffd");
     L.R = L.samples.world_to_index.cast<float>();
     const std::size_t ns = L.samples.voxel.size();
     L.base.resize(ns);
@@ -598,6 +604,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"levels", level_details},
                  {"spacing_mm", p.spacing_mm},
                  {"pyramid_levels", levels},
+                 {"image_levels", pair.levels},
                  {"bins", p.bins},
                  {"interpolation", interpolation_name(p.interpolation)},
                  {"bending", p.bending},

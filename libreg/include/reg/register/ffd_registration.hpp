@@ -75,6 +75,14 @@ struct FfdParams {
   int min_level_size = 16;       // an image axis stops halving below this many voxels
   bool correct_folding = true;   // after each level, remove det J ≤ jacobian_floor
   double jacobian_floor = 0.02;  // target minimum det J of the folding correction
+  // Image pyramid levels (session 5), decoupled from the lattice levels: the images are halved
+  // image_levels − 1 times, and the coarsest levels − image_levels lattice levels all run on the
+  // coarsest image of that pyramid (e.g. levels 3, image_levels 2: the 40 mm lattice on the
+  // 4 x 4 x 5 mm image instead of the 8 x 8 x 5 mm one). ≤ 0 or ≥ levels: one image level per
+  // lattice level (the default). Measured on the analytic phantom pairs, seeds 1-5 (docs/register.md,
+  // session 5): 2 of 3 takes the mono-modal median from 0.203 to 0.164 mm and the multi-modal one
+  // from 0.304 to 0.294 mm at ~+0.4 s CPU, but the multi / mono ratio from 1.48 to 1.79: off by default.
+  int image_levels = 0;
 };
 
 struct FfdResult {
