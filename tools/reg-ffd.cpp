@@ -60,6 +60,11 @@ int main(int argc, char** argv) {
                       "Image pyramid levels (<= --levels; the coarsest lattice levels share the coarsest image; 0: = --levels)")
       ->capture_default_str()
       ->check(CLI::Range(0, 8));
+  tool.app.add_option("--sample-jitter", p.sample_jitter,
+                      "Sub-voxel jitter of the fixed samples in voxels (0-0.5; fixed pseudo-random offsets, the fixed image "
+                      "interpolated there; 0: voxel centres)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 0.5));
   return tool.run(argc, argv, [&] {
     reg::require_writable(field_out);
     if (!image_out.empty()) reg::require_writable(image_out);

@@ -11,6 +11,7 @@
 
 #include "../../libreg/src/register/engine.hpp"
 #include "reg/core/error.hpp"
+#include "reg/image/interpolate.hpp"
 #include "reg/register/affine_registration.hpp"
 #include "reg/register/bspline_transform.hpp"
 #include "reg/register/ffd_registration.hpp"
@@ -493,6 +494,64 @@ TEST(FfdRegistration, ImageLevelsDecoupleThePyramidFromTheLattice) {
   bad.levels = 9;
   bad.image_levels = 2;
   EXPECT_THROW(FfdRegistration(bad).run(c.fixed, c.moving, null_progress()), Error);
+}
+
+// sample_jitter (session 5): each sample moves by a fixed offset within ±amplitude voxels and takes
+// the fixed image's cubic B-spline value there (analytic: the interpolator at that world point);
+// deterministic; a sample that would leave the image keeps its voxel centre and value. The FFD with
+// jitter is thread-count independent, still recovers the deformation, and refuses amplitudes > 0.5.
+TEST(FfdRegistration, SampleJitterIsDeterministicAndInterpolatesTheFixedImage) {
+  FfdCase c(24, {2, 2, 2}, false);
+  const Mask all(c.fixed.geometry, 1);
+  detail::SampleSet S = detail::make_samples(c.fixed, c.moving, all, 1.0, MovingInterpolation::Cubic, nullptr);
+  const std::vector<float> centre = S.fixed;
+  const auto off = detail::jitter_samples(S, c.fixed, 0.4, 7);
+  detail::SampleSet S2 = detail::make_samples(c.fixed, c.moving, all, 1.0, MovingInterpolation::Cubic, nullptr);
+  const auto off2 = detail::jitter_samples(S2, c.fixed, 0.4, 7);
+  const CubicBSplineInterpolator spline(c.fixed);
+  const auto [lo, hi] = std::minmax_element(c.fixed.voxels.begin(), c.fixed.voxels.end());
+  double max_off = 0, mean_abs = 0, worst = 0;
+  std::size_t kept = 0;
+  for (std::size_t q = 0; q < S.voxel.size(); ++q) {
+    ASSERT_EQ(off[q], off2[q]);
+    ASSERT_EQ(S.fixed[q], S2.fixed[q]);
+    max_off = std::max(max_off, off[q].cwiseAbs().maxCoeff());
+    mean_abs += off[q].cwiseAbs().sum() / 3;
+    const int v = S.voxel[q];
+    const Eigen::Vector3d idx(v % 24 + off[q][0], (v / 24) % 24 + off[q][1], v / 576 + off[q][2]);
+    const Eigen::Vector3d x = c.fixed.geometry.origin + c.fixed.geometry.direction * c.fixed.geometry.spacing.cwiseProduct(idx);
+    if (off[q].isZero()) {
+      EXPECT_EQ(S.fixed[q], centre[q]);
+      ++kept;
+    } else if ((idx.array() >= 0).all() && (idx.array() <= 23).all()) {  // inside the border centres
+      const double expect = std::clamp(spline(x), static_cast<double>(*lo), static_cast<double>(*hi));
+      worst = std::max(worst, std::abs(S.fixed[q] - expect));
+    }
+  }
+  mean_abs /= static_cast<double>(S.voxel.size());
+  EXPECT_LE(max_off, 0.4);
+  EXPECT_NEAR(mean_abs, 0.2, 0.02);  // uniform in ±0.4: mean |offset| 0.2
+  EXPECT_LT(worst, 1e-4);
+  EXPECT_LT(kept, S.voxel.size() / 10);
+  FfdParams p;
+  p.spacing_mm = 10;
+  p.levels = 2;
+  p.max_iterations = 10;
+  p.sample_jitter = 0.5;
+  FfdCase big(32, {2, 2, 2}, false);
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const auto a = FfdRegistration(p).run(big.fixed, big.moving, null_progress());
+  omp_set_num_threads(3);
+  const auto b = FfdRegistration(p).run(big.fixed, big.moving, null_progress());
+  omp_set_num_threads(saved);
+  for (std::size_t i = 0; i < a.transform.coefficients().size(); ++i)
+    ASSERT_EQ(a.transform.coefficients()[i], b.transform.coefficients()[i]) << "node " << i;
+  EXPECT_DOUBLE_EQ(a.report.details["sample_jitter"].get<double>(), 0.5);
+  const double before = rmse_zero(big.g, big.amp, 12), after = field_rmse(a.transform, big.g, big.amp, 12);
+  EXPECT_LT(after, 0.2 * before) << "before " << before << " after " << after;
+  p.sample_jitter = 0.6;
+  EXPECT_THROW(FfdRegistration(p).run(big.fixed, big.moving, null_progress()), Error);
 }
 
 TEST(FfdRegistration, ExtremesGiveClearErrors) {

@@ -755,6 +755,38 @@ SampleSet level_samples(const PreparedPair& pair, int l, double sampling, std::s
   return S;
 }
 
+std::vector<Eigen::Vector3d> jitter_samples(SampleSet& S, const ImageF& fixed_level, double amplitude, std::uint64_t salt) {
+  const std::size_t n = S.voxel.size();
+  std::vector<Eigen::Vector3d> offset(n, Eigen::Vector3d::Zero());
+  if (!(amplitude > 0)) return offset;
+  ImageF coefficients;
+  std::vector<unsigned char> bad;
+  cubic_moving(fixed_level, coefficients, bad);  // the same prefilter and non-finite handling
+  const auto& g = fixed_level.geometry;
+  const int nx = g.size[0], ny = g.size[1];
+  // The spline overshoots near edges: clamp to the image's own range (e.g. the histogram's bins).
+  float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+  for (float x : fixed_level.voxels)
+    if (std::isfinite(x)) {
+      lo = std::min(lo, x);
+      hi = std::max(hi, x);
+    }
+#pragma omp parallel for schedule(static)
+  for (std::ptrdiff_t q = 0; q < static_cast<std::ptrdiff_t>(n); ++q) {
+    const int v = S.voxel[q];
+    const std::uint64_t h = splitmix64(static_cast<std::uint64_t>(v) ^ splitmix64(salt + 0x6A09E667F3BCC909ull));
+    Eigen::Vector3d d;
+    for (int a = 0; a < 3; ++a) d[a] = amplitude * (2 * unit_interval(splitmix64(h + static_cast<std::uint64_t>(a))) - 1);
+    const Eigen::Vector3f p(static_cast<float>(v % nx + d[0]), static_cast<float>((v / nx) % ny + d[1]),
+                            static_cast<float>(v / (static_cast<std::ptrdiff_t>(nx) * ny) + d[2]));
+    float value;
+    if (!cubic<false>(coefficients, bad, p, value, nullptr)) continue;  // keeps offset 0
+    S.fixed[q] = std::clamp(value, lo, hi);
+    offset[q] = d;
+  }
+  return offset;
+}
+
 void require_overlap(const MetricResult& start, std::size_t samples, const std::string& who) {
   if (!std::isfinite(start.value) || start.valid == 0)
     fail(who + ": fixed and moving images do not overlap under the initial transform (" + std::to_string(start.valid) +

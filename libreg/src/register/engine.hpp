@@ -163,6 +163,13 @@ struct CgResult;
 // with `who`) when fewer than 16 samples remain.
 SampleSet level_samples(const PreparedPair& pair, int l, double sampling, std::size_t max_samples,
                         const std::string& who, std::vector<Eigen::Vector3d>* world = nullptr);
+// Sub-voxel jitter of the fixed samples (FfdParams::sample_jitter): each sample moves by a
+// deterministic pseudo-random offset, uniform in ±amplitude voxels per axis (hashed from its
+// voxel and `salt`: the same on every run and thread count), and takes the fixed image's cubic
+// B-spline value there (`fixed_level`: the level image in the metric's units). Returns the offsets
+// (index units, per sample); a sample whose offset position leaves the image or whose spline
+// support touches a non-finite voxel keeps offset 0 and its voxel value.
+std::vector<Eigen::Vector3d> jitter_samples(SampleSet& S, const ImageF& fixed_level, double amplitude, std::uint64_t salt);
 // Throws (prefixed with `who`) when the metric at a level's start found no overlap.
 void require_overlap(const MetricResult& start, std::size_t samples, const std::string& who);
 // The report entries of a level that both registrations write: level, grid, samples, the CG

@@ -454,6 +454,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   p.finest_tolerance = ffd_finest_tolerance(params_);
   require(p.spacing_mm > 0 && std::isfinite(p.spacing_mm), "ffd: --spacing must be positive");
   require(p.levels >= 1 && p.levels <= 8, "ffd: levels must be in 1..8");
+  require(p.sample_jitter >= 0 && p.sample_jitter <= 0.5, "ffd: sample_jitter must be in [0, 0.5] voxels");
   require(p.max_iterations >= 0, "ffd: max_iterations must be >= 0");
   require(p.bending >= 0 && p.linear_elastic >= 0 && p.log_jacobian >= 0, "ffd: penalty weights must be >= 0");
   require(p.metric_weight > 0 && std::isfinite(p.metric_weight), "ffd: metric_weight must be positive");
@@ -498,13 +499,17 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     L.samples = detail::level_samples(pair, static_cast<int>(img(l)), p.sampling, p.max_samples, "ffd");
     L.R = L.samples.world_to_index.cast<float>();
     const std::size_t ns = L.samples.voxel.size();
+    // Sub-voxel jitter (sample_jitter): offsets in fixed index units, fixed values interpolated.
+    const std::vector<Eigen::Vector3d> jitter =
+        detail::jitter_samples(L.samples, F, p.sample_jitter, static_cast<std::uint64_t>(l));
+    const Eigen::Matrix3d index_to_world = F.geometry.direction * F.geometry.spacing.asDiagonal();
     L.base.resize(ns);
     const int nx = F.nx(), ny = F.ny();
 #pragma omp parallel for schedule(static)
     for (std::ptrdiff_t s = 0; s < static_cast<std::ptrdiff_t>(ns); ++s) {
       const int v = L.samples.voxel[s];
       const int i = v % nx, j = (v / nx) % ny, k = v / (nx * ny);
-      const Eigen::Vector3d x = F.geometry.voxel_world(i, j, k);
+      const Eigen::Vector3d x = F.geometry.voxel_world(i, j, k) + index_to_world * jitter[s];
       const Eigen::Vector3d y = initial_ ? initial_->apply(x) : x;
       L.base[s] = (L.samples.world_to_index * (y - M.geometry.origin)).cast<float>();
     }
@@ -605,6 +610,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"spacing_mm", p.spacing_mm},
                  {"pyramid_levels", levels},
                  {"image_levels", pair.levels},
+                 {"sample_jitter", p.sample_jitter},
                  {"bins", p.bins},
                  {"interpolation", interpolation_name(p.interpolation)},
                  {"bending", p.bending},

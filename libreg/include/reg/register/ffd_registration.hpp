@@ -83,6 +83,18 @@ struct FfdParams {
   // session 5): 2 of 3 takes the mono-modal median from 0.203 to 0.164 mm and the multi-modal one
   // from 0.304 to 0.294 mm at ~+0.4 s CPU, but the multi / mono ratio from 1.48 to 1.79: off by default.
   int image_levels = 0;
+  // Sub-voxel jitter of the fixed samples (session 5), in voxels: each sample sits at a fixed
+  // pseudo-random offset, uniform in ±sample_jitter per axis (deterministic; the same on every
+  // run and thread count), with the fixed image's cubic B-spline value there; its displacement is
+  // that of its voxel centre (error |∇u|·offset, zero-mean). 0 (default): voxel centres. Why: when
+  // both images share a grid, every sample sits on a moving voxel centre at identity, and
+  // off-grid sampling averages the moving image's noise, which NMI rewards (a field that moves
+  // samples off the grid sharpens the histogram); jittered samples are off-grid whatever the
+  // field. Measured on the analytic phantom pairs, seeds 1-5 (docs/register.md, session 5):
+  // 0.5 takes the mono-modal RMSE from 0.179-0.214 to 0.146-0.178 mm but the multi-modal one from
+  // 0.274-0.321 to 0.42-0.49 mm (interpolating the fixed image mixes tissues that the second
+  // contrast does not map linearly): off by default.
+  double sample_jitter = 0;
 };
 
 struct FfdResult {
