@@ -2,7 +2,7 @@
 // tool's displacement field against it (so regfem, elastix and plastimatch are scored alike).
 //
 //   bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N] [--noise SIGMA]
-//                         [--render analytic|resample] [--remap NAME] [--no-partial-volume]
+//                         [--render analytic|resample] [--remap NAME] [--no-partial-volume] [--moving-offset F]
 //       writes DIR/fixed.nii.gz (the phantom under a known prone→supine-like warp),
 //       DIR/moving.nii.gz (the prone phantom; with --multimodal in a second, non-monotonic
 //       contrast g(v) = (v − 450)²/200 of the T2-like signal v),
@@ -16,6 +16,8 @@
 //       --remap (analytic multimodal only; diagnostics): quadratic (default, g above), invert
 //       (1000 − v), quadratic-body (g, but the background kept at 0), identity (v);
 //       --no-partial-volume: one sub-sample per voxel (no tissue mixtures) in both images;
+//       --moving-offset F: the moving image rendered on the grid shifted by F voxels along every
+//       axis (the pair no longer shares a grid; u_true, in world mm, is unchanged);
 //       DIR/u_true.nii.gz (F(x) = M(x + u_true(x)), mm RAS+), DIR/breast.nii.gz (the
 //       evaluation mask: breast tissue of the fixed image) and DIR/body.nii.gz.
 //   bench-ffd evaluate DIR FIELD [--lps]
@@ -53,7 +55,7 @@ std::function<double(double)> remap_named(const std::string& name) {
 }
 
 int prepare(const std::string& dir, double voxel, double amplitude, bool multimodal, int seed, double noise,
-            reg::WarpRender render, const std::string& remap_name, bool partial_volume) {
+            reg::WarpRender render, const std::string& remap_name, bool partial_volume, double moving_offset) {
   reg::BreastPhantomParams pp;
   pp.partial_volume = partial_volume;
   pp.voxel_size_mm = {voxel, voxel, 2.5};
@@ -68,7 +70,15 @@ int prepare(const std::string& dir, double voxel, double amplitude, bool multimo
   ro.render = render;
   const reg::WarpedPhantom w = reg::apply_known_warp(ph, warp, reg::null_progress(), ro);
   reg::ImageF moving = ph.image;
-  if (multimodal && render == reg::WarpRender::Resample) {
+  if (moving_offset != 0) {  // the moving image on a grid shifted by a fraction of a voxel (analytic render)
+    if (render != reg::WarpRender::Analytic) reg::fail("--moving-offset needs --render analytic");
+    reg::Geometry g = ph.image.geometry;
+    g.origin += g.direction * (moving_offset * g.spacing);
+    reg::PhantomRenderOptions mo;
+    if (multimodal) mo.contrast = remap_named(remap_name);
+    mo.noise_stream = multimodal ? 2 : 0;
+    moving = reg::render_phantom_image(model, g, mo, reg::null_progress());
+  } else if (multimodal && render == reg::WarpRender::Resample) {
     for (float& v : moving.voxels) v = static_cast<float>(remap(v));
   } else if (multimodal) {
     reg::PhantomRenderOptions mo;
@@ -125,6 +135,7 @@ int main(int argc, char** argv) {
     if (argc >= 3 && std::string(argv[1]) == "prepare") {
       double voxel = 1.368, amplitude = 10;
       bool multimodal = false, partial_volume = true;
+      double moving_offset = 0;
       std::string remap_name = "quadratic";
       int seed = 1;
       reg::WarpRender render = reg::WarpRender::Analytic;
@@ -139,15 +150,16 @@ int main(int argc, char** argv) {
         else if (a == "--render" && i + 1 < argc) render = reg::parse_warp_render(argv[++i]);
         else if (a == "--remap" && i + 1 < argc) remap_name = argv[++i];
         else if (a == "--no-partial-volume") partial_volume = false;
+        else if (a == "--moving-offset" && i + 1 < argc) moving_offset = std::atof(argv[++i]);
         else reg::fail("unknown option " + a);
       }
-      return prepare(argv[2], voxel, amplitude, multimodal, seed, noise, render, remap_name, partial_volume);
+      return prepare(argv[2], voxel, amplitude, multimodal, seed, noise, render, remap_name, partial_volume, moving_offset);
     }
     if (argc >= 4 && std::string(argv[1]) == "evaluate")
       return evaluate(argv[2], argv[3], argc > 4 && std::string(argv[4]) == "--lps");
     std::fprintf(stderr, "usage: bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N] [--noise SIGMA]\n"
                          "                         [--render analytic|resample] [--remap quadratic|invert|quadratic-body|identity]\n"
-                         "                         [--no-partial-volume]\n"
+                         "                         [--no-partial-volume] [--moving-offset FRACTION]\n"
                          "       bench-ffd evaluate DIR FIELD [--lps]\n");
     return 2;
   } catch (const std::exception& e) {
