@@ -57,9 +57,10 @@ case "$preset" in
   full) VOXEL="1.5 1.5 2.5"; TRUTH_CELL=5; CELL=7; FFD_ARGS="--spacing 10 --levels 3 --metric ncc --max-iterations 80"; SHAPE_EVAL=20; MAXEVAL=25 ;;
   *) echo "mri2mri.sh: unknown preset $preset" >&2; exit 2 ;;
 esac
-# NCC, not the seed's NMI: on these phantom pairs reg-ffd/reg-affine's NMI line search often finds no
-# descent from the start (1 iteration, T_r = 0, so Φ_MSE = 0 at a wrong θ); NCC (same T2 contrast in
-# prone and supine) registers them (docs/mri2mri.md). --ffd "... --metric nmi" restores NMI.
+# NCC, not the seed's NMI (same T2 contrast in prone and supine). NMI used to stall on these pairs
+# (trilinear sampling); since cubic sampling it registers them, but re-measured on the demo preset
+# (session 5, docs/mri2mri.md) it lands v2 at -10 % / +6.7 % against NCC's -2.1 % / +2.0 %.
+# --ffd "... --metric nmi" selects NMI (and NMI for the affine step).
 AFFINE_ARGS="--metric ncc"
 [[ -n "$cell" ]] && CELL="$cell"
 if [[ -n "$ffd" ]]; then FFD_ARGS="$ffd"; [[ "$ffd" == *nmi* ]] && AFFINE_ARGS="--metric nmi --bins 32"; fi
