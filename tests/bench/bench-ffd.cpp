@@ -44,14 +44,15 @@ double remap(double v) { return (v - 450.0) * (v - 450.0) / 200.0; }  // non-mon
 // Diagnostic variants of the second contrast (--remap; docs/register.md, session 5): the default
 // quadratic g; "invert" 1000 − v (monotone, bright background like g); "quadratic-body" g inside
 // the body, the background (signal 0) kept at 0; "identity" v itself (the mono-modal contrast
-// with the multimodal noise stream).
+// with the multimodal noise stream); "quadratic-lung-dark" g, the lung (signal ≤ 30) as the
+// background (g(0) = 1012).
 std::function<double(double)> remap_named(const std::string& name) {
   if (name == "quadratic") return remap;
   if (name == "invert") return [](double v) { return 1000.0 - v; };
   if (name == "quadratic-body") return [](double v) { return v <= 0 ? 0.0 : remap(v); };
   if (name == "identity") return [](double v) { return v; };
   if (name == "quadratic-lung-dark") return [](double v) { return v <= 30 ? remap(0) : remap(v); };
-  reg::fail("--remap: unknown contrast '" + name + "' (quadratic, invert, quadratic-body, identity)");
+  reg::fail("--remap: unknown contrast '" + name + "' (quadratic, invert, quadratic-body, identity, quadratic-lung-dark)");
 }
 
 int prepare(const std::string& dir, double voxel, double amplitude, bool multimodal, int seed, double noise,
@@ -148,7 +149,10 @@ int main(int argc, char** argv) {
         else if (a == "--noise" && i + 1 < argc) noise = std::atof(argv[++i]);
         else if (a == "--multimodal") multimodal = true;
         else if (a == "--render" && i + 1 < argc) render = reg::parse_warp_render(argv[++i]);
-        else if (a == "--remap" && i + 1 < argc) remap_name = argv[++i];
+        else if (a == "--remap" && i + 1 < argc) {
+          remap_name = argv[++i];
+          remap_named(remap_name);  // an unknown name fails here, before the phantom is generated
+        }
         else if (a == "--no-partial-volume") partial_volume = false;
         else if (a == "--moving-offset" && i + 1 < argc) moving_offset = std::atof(argv[++i]);
         else reg::fail("unknown option " + a);
@@ -158,7 +162,7 @@ int main(int argc, char** argv) {
     if (argc >= 4 && std::string(argv[1]) == "evaluate")
       return evaluate(argv[2], argv[3], argc > 4 && std::string(argv[4]) == "--lps");
     std::fprintf(stderr, "usage: bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N] [--noise SIGMA]\n"
-                         "                         [--render analytic|resample] [--remap quadratic|invert|quadratic-body|identity]\n"
+                         "                         [--render analytic|resample] [--remap quadratic|invert|quadratic-body|identity|quadratic-lung-dark]\n"
                          "                         [--no-partial-volume] [--moving-offset FRACTION]\n"
                          "       bench-ffd evaluate DIR FIELD [--lps]\n");
     return 2;
