@@ -65,6 +65,17 @@ int main(int argc, char** argv) {
                       "interpolated there; 0: voxel centres)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 0.5));
+  std::string overlap = "drop";
+  tool.app.add_option("--overlap", overlap,
+                      "Samples that leave the moving image: drop (left out while outside) or fixed-domain (each level's "
+                      "samples fixed at its start: those mapping --overlap-margin voxels inside the moving image; the "
+                      "moving image extended by its border value, so none is dropped)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"drop", "fixed-domain"}));
+  tool.app.add_option("--overlap-margin", p.overlap_margin,
+                      "fixed-domain: margin in voxels of the level's moving image")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   return tool.run(argc, argv, [&] {
     reg::require_writable(field_out);
     if (!image_out.empty()) reg::require_writable(image_out);
@@ -73,6 +84,7 @@ int main(int argc, char** argv) {
     const reg::ImageF moving = reg::read_image(moving_path);
     similarity.apply(p);
     p.correct_folding = !no_folding;
+    p.overlap = overlap == "fixed-domain" ? reg::FfdOverlap::FixedDomain : reg::FfdOverlap::Drop;
     p.normalise_metric = normalise == "on" ? reg::MetricNormalisation::On : reg::MetricNormalisation::Off;
     reg::FfdRegistration ffd(p);
     if (!init_path.empty()) ffd.initial(reg::read_transform(init_path));

@@ -554,6 +554,57 @@ TEST(FfdRegistration, SampleJitterIsDeterministicAndInterpolatesTheFixedImage) {
   EXPECT_THROW(FfdRegistration(p).run(big.fixed, big.moving, null_progress()), Error);
 }
 
+// overlap = fixed-domain (session 5b): an identity pair on grids half a voxel apart (the same smooth
+// texture rendered on the fixed grid and on the grid shifted by +1 mm on every axis: the true field
+// is zero). With samples dropped where they leave the moving image, the fixed grid's border rows sit
+// on the moving image's edge at identity and the optimiser gains by pushing them out: a spurious
+// field. With each level's samples fixed at its start (2 moving voxels inside) and the moving image
+// border-extended, the recovered field stays ~0. Thread-count independent; a negative margin refused.
+TEST(FfdRegistration, FixedDomainOverlapKeepsAnOffsetGridIdentityPairAtIdentity) {
+  const Texture tex(32, 11);
+  const Geometry gf = cube(32, {2, 2, 2});
+  Geometry gm = gf;
+  gm.origin += Eigen::Vector3d(1, 1, 1);
+  const ImageF fixed = make_image(gf, [&](const Eigen::Vector3d& x) { return 100 * tex(x); });
+  const ImageF moving = make_image(gm, [&](const Eigen::Vector3d& x) { return 100 * tex(x); });
+  FfdParams p;
+  p.metric = SimilarityMetric::SSD;
+  p.spacing_mm = 12;
+  p.levels = 2;
+  p.max_iterations = 30;
+  p.bending = 0.3;
+  const auto drop = FfdRegistration(p).run(fixed, moving, null_progress());
+  p.overlap = FfdOverlap::FixedDomain;
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const auto a = FfdRegistration(p).run(fixed, moving, null_progress());
+  omp_set_num_threads(3);
+  const auto b = FfdRegistration(p).run(fixed, moving, null_progress());
+  omp_set_num_threads(saved);
+  for (std::size_t i = 0; i < a.transform.coefficients().size(); ++i)
+    ASSERT_EQ(a.transform.coefficients()[i], b.transform.coefficients()[i]) << "node " << i;
+  const double e_drop = field_rmse(drop.transform, gf, 0, 0), e_fixed = field_rmse(a.transform, gf, 0, 0);
+  std::printf("offset-grid identity pair, field RMS: drop %.4f mm, fixed-domain %.4f mm\n", e_drop, e_fixed);
+  EXPECT_EQ(a.report.details["overlap"].get<std::string>(), "fixed-domain");
+  EXPECT_EQ(drop.report.details["overlap"].get<std::string>(), "drop");
+  const auto& lv = a.report.details["levels"];
+  EXPECT_LT(lv[1]["samples"].get<std::size_t>(), lv[1]["samples_before_overlap"].get<std::size_t>());
+  EXPECT_LT(e_fixed, 0.02);
+  EXPECT_GT(e_drop, 5 * e_fixed);  // the old mode's spurious field (0.20 mm when written)
+  // NMI (the default metric and bending): the same picture.
+  p.metric = SimilarityMetric::NMI;
+  p.bending = -1;
+  const double n_fixed = field_rmse(FfdRegistration(p).run(fixed, moving, null_progress()).transform, gf, 0, 0);
+  p.overlap = FfdOverlap::Drop;
+  const double n_drop = field_rmse(FfdRegistration(p).run(fixed, moving, null_progress()).transform, gf, 0, 0);
+  std::printf("NMI: drop %.4f mm, fixed-domain %.4f mm\n", n_drop, n_fixed);
+  EXPECT_LT(n_fixed, 0.02);
+  EXPECT_GT(n_drop, 5 * n_fixed);  // 0.13 mm when written
+  p.overlap = FfdOverlap::FixedDomain;
+  p.overlap_margin = -1;
+  EXPECT_THROW(FfdRegistration(p).run(fixed, moving, null_progress()), Error);
+}
+
 TEST(FfdRegistration, ExtremesGiveClearErrors) {
   FfdCase c(24, {2, 2, 2}, false);
   FfdParams p;

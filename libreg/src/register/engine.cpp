@@ -382,7 +382,11 @@ inline bool cubic(const ImageF& c, const std::vector<unsigned char>& bad, const 
   return true;
 }
 
-inline bool sample_moving(const SampleSet& s, const Eigen::Vector3f& p, float& value, Eigen::Vector3f* grad) {
+inline bool sample_moving(const SampleSet& s, const Eigen::Vector3f& p_in, float& value, Eigen::Vector3f* grad) {
+  Eigen::Vector3f p = p_in;
+  if (s.extend_border)  // border extension: clamped into the half-voxel rim, which is flat (NaN stays NaN)
+    for (int d = 0; d < 3; ++d)
+      p[d] = std::clamp(p[d], -0.5f, static_cast<float>(s.moving.geometry.size[d]) - 0.5f);
   if (s.interpolation == MovingInterpolation::Linear) return trilinear(s.moving, p, value, grad);
   return grad ? cubic<true>(s.moving, s.moving_bad, p, value, grad) : cubic<false>(s.moving, s.moving_bad, p, value, nullptr);
 }

@@ -85,6 +85,10 @@ struct SampleSet {
   std::vector<unsigned char> moving_bad;
   Eigen::Matrix3d world_to_index;    // moving: index = world_to_index · (world − moving origin)
   Eigen::Vector3d moving_origin;
+  // false: a sample more than half a voxel outside the moving image is excluded. true: the moving
+  // image is extended by its border value everywhere (positions clamped to the image, zero
+  // gradient across the border): no sample is excluded for its position (FfdOverlap::FixedDomain).
+  bool extend_border = false;
 };
 
 struct MetricResult {

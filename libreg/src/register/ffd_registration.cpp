@@ -396,6 +396,39 @@ int correct_folding(const Level& L, std::vector<Eigen::Vector3d>& c, double floo
   return it;
 }
 
+// FfdOverlap::FixedDomain: keeps the samples whose position under the coefficients c (the
+// transform at the level's start) lies at least `margin` voxels inside the level's moving image on
+// every axis, and extends the moving image by its border value for the rest of the level. When
+// fewer than 16 samples would remain, the margin is dropped (samples inside the image's half-voxel
+// rim). Deterministic: the kept samples keep their order.
+void restrict_to_overlap(Level& L, const std::vector<Eigen::Vector3d>& c, double margin) {
+  std::vector<Eigen::Vector3d> u;
+  detail::synthesize(L.tables, c, {0, 0, 0}, u);
+  const auto& size = L.samples.moving.geometry.size;
+  auto select = [&](double m) {
+    std::vector<std::size_t> keep;
+    for (std::size_t s = 0; s < L.samples.voxel.size(); ++s) {
+      const Eigen::Vector3f q = L.base[s] + L.R * u[L.samples.voxel[s]].cast<float>();
+      bool in = true;
+      for (int d = 0; d < 3; ++d) in = in && q[d] >= m && q[d] <= (size[d] - 1) - m;  // false for NaN
+      if (in) keep.push_back(s);
+    }
+    return keep;
+  };
+  std::vector<std::size_t> keep = select(margin);
+  if (keep.size() < 16) keep = select(-0.5);
+  if (keep.size() < 16) return;  // no overlap: left to require_overlap, as without the option
+  for (std::size_t k = 0; k < keep.size(); ++k) {
+    L.samples.voxel[k] = L.samples.voxel[keep[k]];
+    L.samples.fixed[k] = L.samples.fixed[keep[k]];
+    L.base[k] = L.base[keep[k]];
+  }
+  L.samples.voxel.resize(keep.size());
+  L.samples.fixed.resize(keep.size());
+  L.base.resize(keep.size());
+  L.samples.extend_border = true;
+}
+
 }  // namespace
 
 bool ffd_normalises_metric(const FfdParams& p) { return p.normalise_metric == MetricNormalisation::On; }
@@ -455,6 +488,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   require(p.spacing_mm > 0 && std::isfinite(p.spacing_mm), "ffd: --spacing must be positive");
   require(p.levels >= 1 && p.levels <= 8, "ffd: levels must be in 1..8");
   require(p.sample_jitter >= 0 && p.sample_jitter <= 0.5, "ffd: sample_jitter must be in [0, 0.5] voxels");
+  require(p.overlap_margin >= 0 && std::isfinite(p.overlap_margin), "ffd: overlap_margin must be >= 0 voxels");
   require(p.max_iterations >= 0, "ffd: max_iterations must be >= 0");
   require(p.bending >= 0 && p.linear_elastic >= 0 && p.log_jacobian >= 0, "ffd: penalty weights must be >= 0");
   require(p.metric_weight > 0 && std::isfinite(p.metric_weight), "ffd: metric_weight must be positive");
@@ -527,6 +561,9 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     NodeOps ops(transform.lattice());
     std::vector<double> x;
     to_vector(transform.coefficients(), x);
+    const std::size_t ns_all = ns;
+    if (p.overlap == FfdOverlap::FixedDomain) restrict_to_overlap(L, transform.coefficients(), p.overlap_margin);
+    const std::size_t ns_level = L.samples.voxel.size();
     if (l == 0 && normalise) {
       LevelEnergy probe(L, metric, ops, p, p.metric_weight, 0);
       data_gradient_rms = probe.data_gradient_rms(x);
@@ -538,7 +575,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     LevelEnergy energy(L, metric, ops, p, data_scale, l == 0 ? p.bending_coarsest : p.bending);
     const double e0 = energy.value(x);
     const auto m0 = energy.last_metric;
-    detail::require_overlap(m0, ns, "ffd");
+    detail::require_overlap(m0, ns_level, "ffd");
 
     const detail::CgParams cg =
         detail::level_cg(F, p.max_iterations * (1 << (levels - 1 - l)), p.max_step_voxels, 0.01,
@@ -577,7 +614,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     rep.iterations += cr.iterations;
     rep.converged = rep.converged && cr.converged;
     const char* mname = metric_name(p.metric);
-    nlohmann::json lj = detail::level_report(l, F, ns, cr, mname, m0.similarity, m1.similarity, e0, e1, level_timer.seconds());
+    nlohmann::json lj = detail::level_report(l, F, ns_level, cr, mname, m0.similarity, m1.similarity, e0, e1, level_timer.seconds());
     lj.update({{"voxel_mm", {F.geometry.spacing[0], F.geometry.spacing[1], F.geometry.spacing[2]}},
                {"control_spacing_mm", transform.lattice().spacing[0]},
                {"control_points", transform.lattice().voxel_count()},
@@ -587,7 +624,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                {"folded_voxels", before.folded},
                {"folding_correction_iterations", corr_it},
                {"folded_voxels_after_correction", after_corr.folded},
-               {"jacobian_min_after_correction", after_corr.min}});
+               {"jacobian_min_after_correction", after_corr.min},
+               {"samples_before_overlap", ns_all}});
     level_details.push_back(std::move(lj));
     rep.residual = m1.similarity;
   }
@@ -611,6 +649,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"pyramid_levels", levels},
                  {"image_levels", pair.levels},
                  {"sample_jitter", p.sample_jitter},
+                 {"overlap", p.overlap == FfdOverlap::FixedDomain ? "fixed-domain" : "drop"},
+                 {"overlap_margin", p.overlap_margin},
                  {"bins", p.bins},
                  {"interpolation", interpolation_name(p.interpolation)},
                  {"bending", p.bending},

@@ -35,6 +35,15 @@ namespace reg {
 // Normalisation of the data term (session 4b; off by default, docs/register.md).
 enum class MetricNormalisation { Off, On };
 
+// How samples that leave the moving image are handled (session 5b; docs/register.md).
+// Drop: a sample is left out of the metric while it maps outside the moving image (the sample set
+// changes during the optimisation: the metric jumps where samples cross the image's edge).
+// FixedDomain: each level's sample set is fixed at the level's start — the fixed samples whose
+// T(x) lies at least `overlap_margin` moving voxels inside the moving image — and no sample is
+// dropped during the level: outside the image the moving image is extended by its border value
+// (clamped, zero gradient across the border), so the objective is continuous.
+enum class FfdOverlap { Drop, FixedDomain };
+
 struct FfdParams {
   SimilarityMetric metric = SimilarityMetric::NMI;
   double spacing_mm = 10;        // final control-point spacing (mm, isotropic)
@@ -95,6 +104,10 @@ struct FfdParams {
   // 0.274-0.321 to 0.42-0.49 mm (interpolating the fixed image mixes tissues that the second
   // contrast does not map linearly): off by default.
   double sample_jitter = 0;
+  // Samples that leave the moving image (session 5b, FfdOverlap above) and, for FixedDomain, the
+  // margin in voxels of the level's moving image that a sample must lie inside at the level's start.
+  FfdOverlap overlap = FfdOverlap::Drop;
+  double overlap_margin = 2;
 };
 
 struct FfdResult {
