@@ -558,7 +558,7 @@ TEST(FfdRegistration, SampleJitterIsDeterministicAndInterpolatesTheFixedImage) {
 // texture rendered on the fixed grid and on the grid shifted by +1 mm on every axis: the true field
 // is zero). With samples dropped where they leave the moving image, the fixed grid's border rows sit
 // on the moving image's edge at identity and the optimiser gains by pushing them out: a spurious
-// field. With each level's samples fixed at its start (2 moving voxels inside) and the moving image
+// field. With each level's samples fixed at its start (3 moving voxels inside) and the moving image
 // border-extended, the recovered field stays ~0. Thread-count independent; a negative margin refused.
 TEST(FfdRegistration, FixedDomainOverlapKeepsAnOffsetGridIdentityPairAtIdentity) {
   const Texture tex(32, 11);

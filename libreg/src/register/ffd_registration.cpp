@@ -397,26 +397,26 @@ int correct_folding(const Level& L, std::vector<Eigen::Vector3d>& c, double floo
 }
 
 // FfdOverlap::FixedDomain: keeps the samples whose position under the coefficients c (the
-// transform at the level's start) lies at least `margin` voxels inside the level's moving image on
-// every axis, and extends the moving image by its border value for the rest of the level. When
+// transform at the level's start) lies at least margin[d] voxels inside the level's moving image
+// along every axis d, and extends the moving image by its border value for the rest of the level. When
 // fewer than 16 samples would remain, the margin is dropped (samples inside the image's half-voxel
 // rim). Deterministic: the kept samples keep their order.
-void restrict_to_overlap(Level& L, const std::vector<Eigen::Vector3d>& c, double margin) {
+void restrict_to_overlap(Level& L, const std::vector<Eigen::Vector3d>& c, const Eigen::Vector3d& margin) {
   std::vector<Eigen::Vector3d> u;
   detail::synthesize(L.tables, c, {0, 0, 0}, u);
   const auto& size = L.samples.moving.geometry.size;
-  auto select = [&](double m) {
+  auto select = [&](const Eigen::Vector3d& m) {
     std::vector<std::size_t> keep;
     for (std::size_t s = 0; s < L.samples.voxel.size(); ++s) {
       const Eigen::Vector3f q = L.base[s] + L.R * u[L.samples.voxel[s]].cast<float>();
       bool in = true;
-      for (int d = 0; d < 3; ++d) in = in && q[d] >= m && q[d] <= (size[d] - 1) - m;  // false for NaN
+      for (int d = 0; d < 3; ++d) in = in && q[d] >= m[d] && q[d] <= (size[d] - 1) - m[d];  // false for NaN
       if (in) keep.push_back(s);
     }
     return keep;
   };
   std::vector<std::size_t> keep = select(margin);
-  if (keep.size() < 16) keep = select(-0.5);
+  if (keep.size() < 16) keep = select(Eigen::Vector3d::Constant(-0.5));
   if (keep.size() < 16) return;  // no overlap: left to require_overlap, as without the option
   for (std::size_t k = 0; k < keep.size(); ++k) {
     L.samples.voxel[k] = L.samples.voxel[keep[k]];
@@ -562,7 +562,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     std::vector<double> x;
     to_vector(transform.coefficients(), x);
     const std::size_t ns_all = ns;
-    if (p.overlap == FfdOverlap::FixedDomain) restrict_to_overlap(L, transform.coefficients(), p.overlap_margin);
+    if (p.overlap == FfdOverlap::FixedDomain)  // margin: voxels of the level's moving image
+      restrict_to_overlap(L, transform.coefficients(), Eigen::Vector3d::Constant(p.overlap_margin));
     const std::size_t ns_level = L.samples.voxel.size();
     if (l == 0 && normalise) {
       LevelEnergy probe(L, metric, ops, p, p.metric_weight, 0);

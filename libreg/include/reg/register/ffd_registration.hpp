@@ -106,8 +106,14 @@ struct FfdParams {
   double sample_jitter = 0;
   // Samples that leave the moving image (session 5b, FfdOverlap above) and, for FixedDomain, the
   // margin in voxels of the level's moving image that a sample must lie inside at the level's start.
+  // Measured on the analytic phantom pairs (docs/register.md, session 5b): with the moving image on
+  // a grid half a voxel off the fixed one, fixed-domain (margin 3) takes the mono-modal RMSE from
+  // 0.60-0.88 to 0.22-0.28 mm and the multi-modal one from 0.46-0.52 to 0.40-0.48 mm (seeds 1-5),
+  // and a noise-free identity pair's spurious field from 0.42 to 0.06 mm; on the same-grid pairs
+  // (the grids coincide, the border samples are consistent) it costs: multi-modal worst 0.321 ->
+  // 0.438 mm. Off (drop) by default; use it for pairs on different grids.
   FfdOverlap overlap = FfdOverlap::Drop;
-  double overlap_margin = 2;
+  double overlap_margin = 3;
 };
 
 struct FfdResult {
