@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   std::string fixed_path, moving_path, field_out, image_out, transform_out, init_path, mask_path;
   bool no_folding = false;
   std::string normalise = "off";
+  std::string optimiser = "cg";
   reg::FfdParams p;
   tool.app.add_option("--fixed", fixed_path, "Fixed (reference) image, NIfTI")->required();
   tool.app.add_option("--moving", moving_path, "Moving image, NIfTI")->required();
@@ -56,6 +57,10 @@ int main(int argc, char** argv) {
   tool.app.add_option("--sampling", p.sampling, "Fraction (0,1] of fixed voxels used")->capture_default_str()->check(CLI::Range(1e-6, 1.0));
   tool.app.add_option("--max-samples", p.max_samples, "Cap on fixed samples per level (0: no cap)")->capture_default_str();
   tool.app.add_flag("--no-folding-correction", no_folding, "Report folding but do not correct it");
+  tool.app.add_option("--optimiser", optimiser, "Optimiser of every level: cg (Polak-Ribiere) or lbfgs (L-BFGS, Armijo backtracking)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"cg", "lbfgs"}));
+  tool.app.add_option("--lbfgs-memory", p.lbfgs_memory, "L-BFGS correction pairs")->capture_default_str()->check(CLI::PositiveNumber);
   return tool.run(argc, argv, [&] {
     reg::require_writable(field_out);
     if (!image_out.empty()) reg::require_writable(image_out);
@@ -65,6 +70,7 @@ int main(int argc, char** argv) {
     similarity.apply(p);
     p.correct_folding = !no_folding;
     p.normalise_metric = normalise == "on" ? reg::MetricNormalisation::On : reg::MetricNormalisation::Off;
+    p.optimiser = optimiser == "lbfgs" ? reg::FfdOptimiser::LBFGS : reg::FfdOptimiser::CG;
     reg::FfdRegistration ffd(p);
     if (!init_path.empty()) ffd.initial(reg::read_transform(init_path));
     reg::Mask mask;

@@ -459,6 +459,134 @@ TEST(FfdRegistration, ResultsDoNotDependOnTheThreadCount) {
   EXPECT_EQ(a.report.iterations, b.report.iterations);
 }
 
+// L-BFGS (detail::minimise_lbfgs) on analytic problems, in the FFD's units: blocks of 3
+// coordinates (a control point), steps in mm capped at max_step.
+TEST(Lbfgs, MinimisesAnIllConditionedQuadraticExactly) {
+  // f = ½ Σ a_i (x_i − c_i)², a from 1 to 1000 (condition 1000), 30 unknowns (10 "nodes").
+  const int n = 30;
+  std::vector<double> a(n), c(n);
+  for (int i = 0; i < n; ++i) {
+    a[i] = std::pow(1000.0, i / (n - 1.0));
+    c[i] = 3.0 * std::sin(1.7 * i);
+  }
+  auto value = [&](const std::vector<double>& x) {
+    double f = 0;
+    for (int i = 0; i < n; ++i) f += 0.5 * a[i] * (x[i] - c[i]) * (x[i] - c[i]);
+    return f;
+  };
+  auto value_grad = [&](const std::vector<double>& x, std::vector<double>& g) {
+    g.resize(n);
+    for (int i = 0; i < n; ++i) g[i] = a[i] * (x[i] - c[i]);
+    return value(x);
+  };
+  auto error = [&](const std::vector<double>& x) {
+    double e = 0;
+    for (int i = 0; i < n; ++i) e = std::max(e, std::abs(x[i] - c[i]));
+    return e;
+  };
+  detail::CgParams p;
+  p.max_iterations = 1000;
+  p.max_step = 2;
+  p.min_step = 1e-9;
+  p.tolerance = 1e-12;
+  p.block = 3;
+  std::vector<double> x(n, 0.0);
+  const auto r = detail::minimise_lbfgs(x, value, value_grad, p, 7);
+  EXPECT_TRUE(r.converged);
+  EXPECT_LT(r.iterations, p.max_iterations);
+  EXPECT_LT(error(x), 1e-6) << "iterations " << r.iterations;
+  // Quasi-Newton vs CG (with its NiftyReg-style line search) at the same iteration budget.
+  p.max_iterations = 60;
+  std::vector<double> xl(n, 0.0), xc(n, 0.0);
+  detail::minimise_lbfgs(xl, value, value_grad, p, 7);
+  detail::minimise_cg(xc, value, value_grad, p);
+  // Measured: 0.24 vs 1.21 (L-BFGS-7 converges linearly on this spectrum, ~190 iterations to 1e-5).
+  EXPECT_LT(error(xl), 0.5 * error(xc)) << "L-BFGS " << error(xl) << ", CG " << error(xc);
+}
+
+TEST(Lbfgs, SolvesRosenbrockAndReportsTheIterationCap) {
+  // Extended Rosenbrock in 6 unknowns: minimum 0 at (1, …, 1); start (−1.2, 1, …).
+  const int n = 6;
+  auto value_grad = [&](const std::vector<double>& x, std::vector<double>& g) {
+    double f = 0;
+    g.assign(n, 0.0);
+    for (int i = 0; i < n; i += 2) {
+      const double t1 = 1 - x[i], t2 = 10 * (x[i + 1] - x[i] * x[i]);
+      f += t1 * t1 + t2 * t2;
+      g[i] += -2 * t1 - 40 * x[i] * t2;
+      g[i + 1] += 20 * t2;
+    }
+    return f;
+  };
+  auto value = [&](const std::vector<double>& x) {
+    std::vector<double> g;
+    return value_grad(x, g);
+  };
+  detail::CgParams p;
+  p.max_iterations = 1000;
+  p.max_step = 1;
+  p.min_step = 1e-12;
+  p.tolerance = 1e-15;
+  p.block = 3;
+  std::vector<double> x0(n);
+  for (int i = 0; i < n; i += 2) x0[i] = -1.2, x0[i + 1] = 1;
+  std::vector<double> x = x0;
+  const auto r = detail::minimise_lbfgs(x, value, value_grad, p, 5);
+  EXPECT_TRUE(r.converged);
+  for (int i = 0; i < n; ++i) EXPECT_NEAR(x[i], 1.0, 1e-4) << i;
+  EXPECT_LT(r.value, 1e-8);
+  // Every accepted step decreases f (Armijo), and the step cap holds: 3 iterations move no
+  // coordinate block by more than 3 max_step.
+  p.max_iterations = 3;
+  std::vector<double> y = x0;
+  const auto capped = detail::minimise_lbfgs(y, value, value_grad, p, 5);
+  EXPECT_FALSE(capped.converged);
+  EXPECT_EQ(capped.iterations, 3);
+  EXPECT_LT(capped.value, value(x0));
+  for (int i = 0; i < n; i += 3) {
+    double l2 = 0;
+    for (int b = 0; b < 3; ++b) l2 += (y[i + b] - x0[i + b]) * (y[i + b] - x0[i + b]);
+    EXPECT_LE(std::sqrt(l2), 3 * p.max_step + 1e-12);
+  }
+}
+
+TEST(FfdRegistration, LbfgsRecoversTheDeformationAndIsThreadIndependent) {
+  FfdCase mono(40, {2, 2, 2}, false);
+  FfdParams p;
+  p.spacing_mm = 10;
+  p.levels = 2;
+  p.max_iterations = 40;
+  p.optimiser = FfdOptimiser::LBFGS;
+  const double before = rmse_zero(mono.g, mono.amp, 12);
+  const auto r = FfdRegistration(p).run(mono.fixed, mono.moving, null_progress());
+  EXPECT_LT(field_rmse(r.transform, mono.g, mono.amp, 12), 0.1 * before);
+  EXPECT_EQ(r.report.details["optimiser"], "lbfgs");
+  EXPECT_GT(r.report.details["jacobian_min"].get<double>(), 0);
+  // At least as low an energy as CG at the finest level (same objective).
+  FfdParams q = p;
+  q.optimiser = FfdOptimiser::CG;
+  const auto rc = FfdRegistration(q).run(mono.fixed, mono.moving, null_progress());
+  EXPECT_EQ(rc.report.details["optimiser"], "cg");
+  EXPECT_LE(r.report.details["levels"][1]["energy_after"].get<double>(),
+            rc.report.details["levels"][1]["energy_after"].get<double>() + 1e-4);
+  // Thread count: bit-identical.
+  FfdCase c(32, {2, 2, 2}, true);
+  p.spacing_mm = 12;
+  p.max_iterations = 10;
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const auto a = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+  omp_set_num_threads(3);
+  const auto b = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+  omp_set_num_threads(saved);
+  ASSERT_EQ(a.transform.coefficients().size(), b.transform.coefficients().size());
+  for (std::size_t i = 0; i < a.transform.coefficients().size(); ++i)
+    ASSERT_EQ(a.transform.coefficients()[i], b.transform.coefficients()[i]) << "node " << i;
+  EXPECT_EQ(a.report.iterations, b.report.iterations);
+  p.lbfgs_memory = 0;
+  EXPECT_THROW(FfdRegistration(p).run(c.fixed, c.moving, null_progress()), Error);
+}
+
 TEST(FfdRegistration, ExtremesGiveClearErrors) {
   FfdCase c(24, {2, 2, 2}, false);
   FfdParams p;

@@ -893,4 +893,140 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
   return res;
 }
 
+CgResult minimise_lbfgs(std::vector<double>& x, const std::function<double(const std::vector<double>&)>& value,
+                        const std::function<double(const std::vector<double>&, std::vector<double>&)>& value_grad,
+                        const CgParams& p, int memory, const std::function<void(int, double)>& after_step) {
+  CgResult res;
+  const std::size_t n = x.size();
+  const std::size_t block = static_cast<std::size_t>(std::max(1, p.block));
+  const int m = std::max(1, memory);
+  auto dot = [n](const std::vector<double>& a, const std::vector<double>& b) {
+    double s = 0;
+    for (std::size_t i = 0; i < n; ++i) s += a[i] * b[i];
+    return s;
+  };
+  auto max_block = [&](const std::vector<double>& v) {
+    double mx = 0;
+    for (std::size_t i = 0; i < n; i += block) {
+      double l2 = 0;
+      for (std::size_t b = 0; b < block && i + b < n; ++b) l2 += v[i + b] * v[i + b];
+      mx = std::max(mx, l2);
+    }
+    return std::sqrt(mx);
+  };
+  std::vector<double> g(n), d(n), trial(n), g_new(n), q(n);
+  std::vector<std::vector<double>> S, Y;  // correction pairs, oldest first
+  std::vector<double> rho;
+  double f = value_grad(x, g);
+  ++res.evaluations;
+  int small = 0;
+  for (int it = 0; it < p.max_iterations; ++it) {
+    if (!std::isfinite(f)) break;
+    const bool steepest = S.empty();
+    // Two-loop recursion: d = −H g.
+    q = g;
+    std::vector<double> alpha(S.size());
+    for (std::size_t k = S.size(); k-- > 0;) {
+      alpha[k] = rho[k] * dot(S[k], q);
+      for (std::size_t i = 0; i < n; ++i) q[i] -= alpha[k] * Y[k][i];
+    }
+    if (!steepest) {
+      const double gamma = dot(S.back(), Y.back()) / dot(Y.back(), Y.back());
+      for (std::size_t i = 0; i < n; ++i) q[i] *= gamma;
+    }
+    for (std::size_t k = 0; k < S.size(); ++k) {
+      const double beta = rho[k] * dot(Y[k], q);
+      for (std::size_t i = 0; i < n; ++i) q[i] += (alpha[k] - beta) * S[k][i];
+    }
+    for (std::size_t i = 0; i < n; ++i) d[i] = -q[i];
+    double slope = dot(d, g);
+    if (!(slope < 0)) {  // not a descent direction: restart from the steepest descent
+      S.clear(), Y.clear(), rho.clear();
+      for (std::size_t i = 0; i < n; ++i) d[i] = -g[i];
+      slope = dot(d, g);
+    }
+    const double len = max_block(d);
+    if (!(len > 0) || !(slope < 0)) {
+      res.converged = true;  // zero gradient
+      break;
+    }
+    // Steepest descent: scaled to p.max_step; quasi-Newton: the unit step, capped at p.max_step.
+    const double scale = (S.empty() || len > p.max_step) ? p.max_step / len : 1.0;
+    for (std::size_t i = 0; i < n; ++i) d[i] *= scale;
+    slope *= scale;
+    const double dlen = len * scale;  // mm moved by the largest block at t = 1
+    // Backtracking Armijo line search with safeguarded interpolation.
+    double t = 1, ft = 0, t_prev = 0, f_prev = 0;
+    bool accepted = false;
+    for (int e = 0; e < 20 && t * dlen >= p.min_step; ++e) {
+      for (std::size_t i = 0; i < n; ++i) trial[i] = x[i] + t * d[i];
+      ft = value(trial);
+      ++res.evaluations;
+      if (std::isfinite(ft) && ft <= f + 1e-4 * t * slope) {
+        accepted = true;
+        break;
+      }
+      double t_new;
+      if (!std::isfinite(ft)) {
+        t_new = 0.1 * t;
+      } else if (e == 0) {  // quadratic through f, slope, f(t)
+        t_new = -slope * t * t / (2 * (ft - f - slope * t));
+      } else {  // cubic through f, slope, f(t), f(t_prev)
+        const double r1 = ft - f - slope * t, r2 = f_prev - f - slope * t_prev;
+        const double a = (r1 / (t * t) - r2 / (t_prev * t_prev)) / (t - t_prev);
+        const double b = (-t_prev * r1 / (t * t) + t * r2 / (t_prev * t_prev)) / (t - t_prev);
+        if (a == 0) {
+          t_new = -slope / (2 * b);
+        } else {
+          const double disc = b * b - 3 * a * slope;
+          t_new = disc >= 0 ? (-b + std::sqrt(disc)) / (3 * a) : 0.5 * t;
+        }
+      }
+      if (!std::isfinite(t_new)) t_new = 0.5 * t;
+      t_prev = t, f_prev = ft;
+      t = std::clamp(t_new, 0.1 * t, 0.5 * t);
+    }
+    ++res.iterations;
+    if (!accepted) {
+      if (steepest) {  // even the steepest descent cannot decrease f at p.min_step: converged
+        res.converged = true;
+        break;
+      }
+      S.clear(), Y.clear(), rho.clear();  // restart once from the steepest descent
+      continue;
+    }
+    const double f_new = value_grad(trial, g_new);
+    ++res.evaluations;
+    // Correction pair s = t d, y = Δg (kept when the curvature is positive).
+    std::vector<double> s_k(n), y_k(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      s_k[i] = t * d[i];
+      y_k[i] = g_new[i] - g[i];
+    }
+    const double sy = dot(s_k, y_k);
+    if (sy > 1e-12 * std::sqrt(dot(s_k, s_k) * dot(y_k, y_k))) {
+      if (static_cast<int>(S.size()) == m) {
+        S.erase(S.begin()), Y.erase(Y.begin()), rho.erase(rho.begin());
+      }
+      S.push_back(std::move(s_k)), Y.push_back(std::move(y_k)), rho.push_back(1 / sy);
+    }
+    x.swap(trial);
+    g.swap(g_new);
+    const double f_old = f;
+    f = f_new;
+    if (after_step) after_step(it, f);
+    if (f_old - f < p.tolerance * std::max(std::abs(f), 1e-12)) {
+      if (++small >= 3) {
+        res.converged = true;
+        break;
+      }
+    } else {
+      small = 0;
+    }
+  }
+  res.value = f;
+  res.gradient_norm = max_block(g);
+  return res;
+}
+
 }  // namespace reg::detail

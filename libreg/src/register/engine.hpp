@@ -196,4 +196,18 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
                      const std::function<double(const std::vector<double>&, std::vector<double>&)>& value_grad,
                      const CgParams& p, const std::function<void(int, double)>& after_step = {});
 
+// Minimises f by limited-memory BFGS (Nocedal 1980; Nocedal & Wright 2006, Alg. 7.4: two-loop
+// recursion with H0 = sᵀy / yᵀy) with a backtracking Armijo line search (c1 = 1e-4; safeguarded
+// quadratic/cubic interpolation, each new step within [0.1, 0.5] of the last). Same step scaling as
+// minimise_cg: every direction is capped so that its largest block (node) moves at most p.max_step
+// (mm) at the unit step; the first direction (and every restart) is the steepest descent scaled to
+// that length. `memory` correction pairs; a pair with sᵀy ≤ 1e-12·|s||y| (no positive curvature)
+// is skipped. Stops converged when the relative energy decrease stays below p.tolerance for 3
+// iterations, when the gradient vanishes, or when a steepest-descent step of p.min_step cannot
+// decrease f; not converged at p.max_iterations or a non-finite value. Sequential vector
+// arithmetic only: the result is as thread-independent as value / value_grad.
+CgResult minimise_lbfgs(std::vector<double>& x, const std::function<double(const std::vector<double>&)>& value,
+                        const std::function<double(const std::vector<double>&, std::vector<double>&)>& value_grad,
+                        const CgParams& p, int memory, const std::function<void(int, double)>& after_step = {});
+
 }  // namespace reg::detail

@@ -400,6 +400,8 @@ int correct_folding(const Level& L, std::vector<Eigen::Vector3d>& c, double floo
 
 bool ffd_normalises_metric(const FfdParams& p) { return p.normalise_metric == MetricNormalisation::On; }
 
+const char* ffd_optimiser_name(FfdOptimiser o) { return o == FfdOptimiser::LBFGS ? "lbfgs" : "cg"; }
+
 // The normalised data term's RMS gradient per control point at the start (mm⁻¹): of the order
 // of the mono-modal phantom NMI's (2.2e-4; multi-modal 0.7e-4), so the weights stay in the
 // range of the unnormalised NMI ones.
@@ -456,6 +458,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   require(p.max_iterations >= 0, "ffd: max_iterations must be >= 0");
   require(p.bending >= 0 && p.linear_elastic >= 0 && p.log_jacobian >= 0, "ffd: penalty weights must be >= 0");
   require(p.metric_weight > 0 && std::isfinite(p.metric_weight), "ffd: metric_weight must be positive");
+  require(p.lbfgs_memory >= 1, "ffd: lbfgs_memory must be >= 1");
   const detail::PairSetup setup = detail::PairSetup::from(p);
   const detail::PreparedPair pair = detail::prepare_pair(fixed_in, moving_in, mask_ ? &*mask_ : nullptr, setup, "ffd");
   const Mask* mp = pair.mask_ptr();
@@ -539,10 +542,12 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
       progress.update((work_done + level_work * std::min(1.0, (it + 1.0) / cg.max_iterations)) / work_total, stage);
     };
     detail::CgResult cr;
-    if (cg.max_iterations > 0) {
-      cr = detail::minimise_cg(
-          x, [&](const std::vector<double>& z) { return energy.value(z); },
-          [&](const std::vector<double>& z, std::vector<double>& g) { return energy.value_grad(z, g); }, cg, after);
+    const auto value = [&](const std::vector<double>& z) { return energy.value(z); };
+    const auto value_grad = [&](const std::vector<double>& z, std::vector<double>& g) { return energy.value_grad(z, g); };
+    if (cg.max_iterations > 0 && p.optimiser == FfdOptimiser::LBFGS) {
+      cr = detail::minimise_lbfgs(x, value, value_grad, cg, p.lbfgs_memory, after);
+    } else if (cg.max_iterations > 0) {
+      cr = detail::minimise_cg(x, value, value_grad, cg, after);
     } else {
       cr.converged = true;
       cr.value = e0;
@@ -608,6 +613,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"data_gradient_rms", data_gradient_rms},
                  {"linear_elastic", p.linear_elastic},
                  {"log_jacobian", p.log_jacobian},
+                 {"optimiser", ffd_optimiser_name(p.optimiser)},
+                 {"lbfgs_memory", p.lbfgs_memory},
                  {"max_iterations", p.max_iterations},
                  {"tolerance", p.tolerance},
                  {"finest_tolerance", p.finest_tolerance},

@@ -4,7 +4,7 @@
 // image pyramid, maximising normalised mutual information (Studholme 1999) with a cubic
 // B-spline Parzen joint histogram and its analytic gradient — or SSD / NCC for mono-modal
 // pairs — minus bending-energy, linear-elastic and log-Jacobian penalties, by Polak–Ribière
-// conjugate gradient with a line search in mm; folding is detected on the voxel grid and
+// conjugate gradient (or L-BFGS) with a line search in mm; folding is detected on the voxel grid and
 // corrected after every level.
 //
 // Conventions: world mm RAS+; the result T maps fixed points to moving points and the
@@ -34,6 +34,11 @@ namespace reg {
 
 // Normalisation of the data term (session 4b; off by default, docs/register.md).
 enum class MetricNormalisation { Off, On };
+// The optimiser of every level (session 5, docs/register.md): Polak–Ribière conjugate gradient
+// with the NiftyReg-style line search, or L-BFGS with a backtracking Armijo line search; both take
+// steps in mm (the largest control point moves at most max_step_voxels voxels per iteration).
+enum class FfdOptimiser { CG, LBFGS };
+const char* ffd_optimiser_name(FfdOptimiser o);
 
 struct FfdParams {
   SimilarityMetric metric = SimilarityMetric::NMI;
@@ -75,6 +80,9 @@ struct FfdParams {
   int min_level_size = 16;       // an image axis stops halving below this many voxels
   bool correct_folding = true;   // after each level, remove det J ≤ jacobian_floor
   double jacobian_floor = 0.02;  // target minimum det J of the folding correction
+  // Session 5: the optimiser (CG default; see FfdOptimiser) and L-BFGS's number of correction pairs.
+  FfdOptimiser optimiser = FfdOptimiser::CG;
+  int lbfgs_memory = 7;
 };
 
 struct FfdResult {
