@@ -1,7 +1,7 @@
 #pragma once
 // Internal machinery shared by the intensity registrations (affine, FFD): intensity
 // preprocessing, image pyramids, per-axis B-spline tables with separable synthesis/analysis,
-// similarity metrics with analytic gradients, and a Polak–Ribière conjugate-gradient optimiser.
+// similarity metrics with analytic gradients, and the optimisers (Polak–Ribière conjugate gradient, L-BFGS).
 // Not installed; used by src/register/*.cpp only.
 #include <Eigen/Core>
 #include <array>
