@@ -61,6 +61,9 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::IsMember({"cg", "lbfgs"}));
   tool.app.add_option("--lbfgs-memory", p.lbfgs_memory, "L-BFGS correction pairs")->capture_default_str()->check(CLI::PositiveNumber);
+  tool.app.add_option("--bending-continuation", p.bending_continuation, "Minimise every level first with this factor x its bending weight, then with the weight (1: off)")
+      ->capture_default_str()
+      ->check(CLI::Range(1.0, 1e6));
   return tool.run(argc, argv, [&] {
     reg::require_writable(field_out);
     if (!image_out.empty()) reg::require_writable(image_out);

@@ -587,6 +587,43 @@ TEST(FfdRegistration, LbfgsRecoversTheDeformationAndIsThreadIndependent) {
   EXPECT_THROW(FfdRegistration(p).run(c.fixed, c.moving, null_progress()), Error);
 }
 
+TEST(FfdRegistration, BendingContinuationRunsAStiffStageFirst) {
+  // Continuation factor K: every level is minimised with K x its bending weight first, then with
+  // the weight. The stiff stage is reported; the result is a recovery of the same quality, and the
+  // factor 1 is the plain run, bit-identical.
+  FfdCase mono(32, {2, 2, 2}, false);
+  FfdParams p;
+  p.spacing_mm = 12;
+  p.levels = 2;
+  p.max_iterations = 15;
+  const double before = rmse_zero(mono.g, mono.amp, 10);
+  const auto plain = FfdRegistration(p).run(mono.fixed, mono.moving, null_progress());
+  p.bending_continuation = 1;
+  const auto one = FfdRegistration(p).run(mono.fixed, mono.moving, null_progress());
+  for (std::size_t i = 0; i < plain.transform.coefficients().size(); ++i)
+    ASSERT_EQ(plain.transform.coefficients()[i], one.transform.coefficients()[i]) << "node " << i;
+  EXPECT_EQ(one.report.details["levels"][0]["continuation_iterations"], 0);
+  p.bending_continuation = 4;
+  const auto cont = FfdRegistration(p).run(mono.fixed, mono.moving, null_progress());
+  EXPECT_EQ(cont.report.details["bending_continuation"], 4.0);
+  int stiff_iterations = 0, final_iterations = 0;
+  for (const auto& lv : cont.report.details["levels"]) {
+    stiff_iterations += lv["continuation_iterations"].get<int>();
+    final_iterations += lv["iterations"].get<int>();
+    EXPECT_GT(lv["continuation_evaluations"].get<int>(), 0);
+  }
+  EXPECT_GT(stiff_iterations, 0);
+  EXPECT_EQ(cont.report.iterations, stiff_iterations + final_iterations);
+  EXPECT_LT(field_rmse(cont.transform, mono.g, mono.amp, 10), 0.2 * before);
+  // The stiff stage changes the path: not the plain run's result.
+  double diff = 0;
+  for (std::size_t i = 0; i < plain.transform.coefficients().size(); ++i)
+    diff = std::max(diff, (plain.transform.coefficients()[i] - cont.transform.coefficients()[i]).norm());
+  EXPECT_GT(diff, 0);
+  p.bending_continuation = 0.5;
+  EXPECT_THROW(FfdRegistration(p).run(mono.fixed, mono.moving, null_progress()), Error);
+}
+
 TEST(FfdRegistration, ExtremesGiveClearErrors) {
   FfdCase c(24, {2, 2, 2}, false);
   FfdParams p;

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <limits>
 
 #include "engine.hpp"
@@ -459,6 +460,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   require(p.bending >= 0 && p.linear_elastic >= 0 && p.log_jacobian >= 0, "ffd: penalty weights must be >= 0");
   require(p.metric_weight > 0 && std::isfinite(p.metric_weight), "ffd: metric_weight must be positive");
   require(p.lbfgs_memory >= 1, "ffd: lbfgs_memory must be >= 1");
+  require(p.bending_continuation >= 1 && std::isfinite(p.bending_continuation), "ffd: bending_continuation must be >= 1");
   const detail::PairSetup setup = detail::PairSetup::from(p);
   const detail::PreparedPair pair = detail::prepare_pair(fixed_in, moving_in, mask_ ? &*mask_ : nullptr, setup, "ffd");
   const Mask* mp = pair.mask_ptr();
@@ -541,13 +543,23 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     auto after = [&](int it, double) {
       progress.update((work_done + level_work * std::min(1.0, (it + 1.0) / cg.max_iterations)) / work_total, stage);
     };
+    auto minimise = [&](LevelEnergy& en, const std::function<void(int, double)>& progress_step) {
+      const auto value = [&](const std::vector<double>& z) { return en.value(z); };
+      const auto value_grad = [&](const std::vector<double>& z, std::vector<double>& g) { return en.value_grad(z, g); };
+      return p.optimiser == FfdOptimiser::LBFGS
+                 ? detail::minimise_lbfgs(x, value, value_grad, cg, p.lbfgs_memory, progress_step)
+                 : detail::minimise_cg(x, value, value_grad, cg, progress_step);
+    };
+    // Continuation in the bending weight: first minimise with bending_continuation × the level's
+    // weight, then with the weight itself (from the stiff stage's end).
+    detail::CgResult stiff_cr;
+    if (cg.max_iterations > 0 && p.bending_continuation > 1) {
+      LevelEnergy stiff(L, metric, ops, p, data_scale, p.bending_continuation * (l == 0 ? p.bending_coarsest : p.bending));
+      stiff_cr = minimise(stiff, {});
+    }
     detail::CgResult cr;
-    const auto value = [&](const std::vector<double>& z) { return energy.value(z); };
-    const auto value_grad = [&](const std::vector<double>& z, std::vector<double>& g) { return energy.value_grad(z, g); };
-    if (cg.max_iterations > 0 && p.optimiser == FfdOptimiser::LBFGS) {
-      cr = detail::minimise_lbfgs(x, value, value_grad, cg, p.lbfgs_memory, after);
-    } else if (cg.max_iterations > 0) {
-      cr = detail::minimise_cg(x, value, value_grad, cg, after);
+    if (cg.max_iterations > 0) {
+      cr = minimise(energy, after);
     } else {
       cr.converged = true;
       cr.value = e0;
@@ -568,7 +580,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
       if (after_corr.folded > 0)
         progress.message("ffd: " + std::to_string(after_corr.folded) + " voxels remain folded after correction at " + stage);
     }
-    rep.iterations += cr.iterations;
+    rep.iterations += cr.iterations + stiff_cr.iterations;
     rep.converged = rep.converged && cr.converged;
     const char* mname = metric_name(p.metric);
     nlohmann::json lj = detail::level_report(l, F, ns, cr, mname, m0.similarity, m1.similarity, e0, e1, level_timer.seconds());
@@ -577,6 +589,9 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                {"control_points", transform.lattice().voxel_count()},
                {"bending", energy.last_be},
                {"bending_weight", l == 0 ? p.bending_coarsest : p.bending},
+               {"continuation_iterations", stiff_cr.iterations},
+               {"continuation_evaluations", stiff_cr.evaluations},
+               {"continuation_converged", p.bending_continuation > 1 ? stiff_cr.converged : true},
                {"jacobian_min", before.min},
                {"folded_voxels", before.folded},
                {"folding_correction_iterations", corr_it},
@@ -615,6 +630,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"log_jacobian", p.log_jacobian},
                  {"optimiser", ffd_optimiser_name(p.optimiser)},
                  {"lbfgs_memory", p.lbfgs_memory},
+                 {"bending_continuation", p.bending_continuation},
                  {"max_iterations", p.max_iterations},
                  {"tolerance", p.tolerance},
                  {"finest_tolerance", p.finest_tolerance},

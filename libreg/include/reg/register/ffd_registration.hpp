@@ -83,6 +83,12 @@ struct FfdParams {
   // Session 5: the optimiser (CG default; see FfdOptimiser) and L-BFGS's number of correction pairs.
   FfdOptimiser optimiser = FfdOptimiser::CG;
   int lbfgs_memory = 7;
+  // Continuation in the bending weight (session 5; 1 = off): > 1 first minimises every level with
+  // this factor × its bending weight, then with the weight itself, from the stiff stage's end (a
+  // homotopy from stiff to soft: the path, not the objective, changes). Off by default: on phantom
+  // seeds 1-5, 4 took the mono-modal median from 0.203 to 0.180 mm at an unchanged multi-modal
+  // median, not the goal's 0.178, at 1.4x the CPU (docs/register.md, session 5).
+  double bending_continuation = 1;
 };
 
 struct FfdResult {
