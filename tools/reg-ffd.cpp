@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   std::string fixed_path, moving_path, field_out, image_out, transform_out, init_path, mask_path;
   bool no_folding = false;
   std::string normalise = "off";
+  std::string optimiser = "cg";
   reg::FfdParams p;
   tool.app.add_option("--fixed", fixed_path, "Fixed (reference) image, NIfTI")->required();
   tool.app.add_option("--moving", moving_path, "Moving image, NIfTI")->required();
@@ -76,6 +77,13 @@ int main(int argc, char** argv) {
                       "fixed-domain: margin in voxels of the level's moving image")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  tool.app.add_option("--optimiser", optimiser, "Optimiser of every level: cg (Polak-Ribiere) or lbfgs (L-BFGS, Armijo backtracking)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"cg", "lbfgs"}));
+  tool.app.add_option("--lbfgs-memory", p.lbfgs_memory, "L-BFGS correction pairs")->capture_default_str()->check(CLI::PositiveNumber);
+  tool.app.add_option("--bending-continuation", p.bending_continuation, "Minimise every level first with this factor x its bending weight, then with the weight (1: off)")
+      ->capture_default_str()
+      ->check(CLI::Range(1.0, 1e6));
   return tool.run(argc, argv, [&] {
     reg::require_writable(field_out);
     if (!image_out.empty()) reg::require_writable(image_out);
@@ -86,6 +94,7 @@ int main(int argc, char** argv) {
     p.correct_folding = !no_folding;
     p.overlap = overlap == "fixed-domain" ? reg::FfdOverlap::FixedDomain : reg::FfdOverlap::Drop;
     p.normalise_metric = normalise == "on" ? reg::MetricNormalisation::On : reg::MetricNormalisation::Off;
+    p.optimiser = optimiser == "lbfgs" ? reg::FfdOptimiser::LBFGS : reg::FfdOptimiser::CG;
     reg::FfdRegistration ffd(p);
     if (!init_path.empty()) ffd.initial(reg::read_transform(init_path));
     reg::Mask mask;
