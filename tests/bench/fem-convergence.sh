@@ -12,6 +12,9 @@
 # A mesh whose solve fails gets a row marked False (with the load factor reached).
 # The machine is shared: the CPU times are the fair figure (each row also gives the 1-minute
 # load average when its solve started).
+# A cell "14r1" is the 14 mm mesh refined uniformly once (8 tets per tet, msh_refine.py; "14r2"
+# twice): nested meshes with one geometry, the element's own discretisation error (the CGAL
+# meshes of different cell sizes are not nested and their boundaries differ).
 # REGFEM_CONV_SOLVER: a JSON object merged into each scene's "solver" (e.g. '{"element": "tet10"}'
 # or '{"trust_region": "never"}'); REGFEM_CONV_TAG: a suffix of the per-mesh result files so that
 # several configurations share one work folder (meshes are made once).
@@ -38,8 +41,16 @@ echo "== phantom mesh convergence ($(nproc) cores, OMP_NUM_THREADS=${OMP_NUM_THR
 dirs=()
 for cell in "${cells[@]}"; do
   M="$W/cell$cell"; mkdir -p "$M"; dirs+=("$M")
-  [[ -f "$M/mesh.msh" ]] || "$build/bin/fem-mesh" --quiet "$W/phantom/mesh_labels.nii.gz" -o "$M/mesh.msh" \
-    --labels-keep 1 4 --cell-size "$cell" --facet-size "$cell" --facet-distance 3 --report "$M/mesh_report.json"
+  if [[ $cell =~ ^(.+)r([0-9]+)$ ]]; then
+    # Nested: the mesh of cell ${BASH_REMATCH[1]} refined uniformly ${BASH_REMATCH[2]} times (msh_refine.py).
+    base=${BASH_REMATCH[1]} levels=${BASH_REMATCH[2]}
+    src=$W/cell$base; [[ $levels -gt 1 ]] && src=$W/cell${base}r$((levels - 1))
+    [[ -f "$src/mesh.msh" ]] || { echo "cell $cell: mesh $src/mesh.msh is missing (list its coarser cells first)" >&2; exit 1; }
+    [[ -f "$M/mesh.msh" ]] || "$PY" "$here/msh_refine.py" "$src/mesh.msh" "$M/mesh.msh"
+  else
+    [[ -f "$M/mesh.msh" ]] || "$build/bin/fem-mesh" --quiet "$W/phantom/mesh_labels.nii.gz" -o "$M/mesh.msh" \
+      --labels-keep 1 4 --cell-size "$cell" --facet-size "$cell" --facet-distance 3 --report "$M/mesh_report.json"
+  fi
   "$PY" "$root/pipelines/mri2mri_prep.py" scene-env "$M" "$W" 0.30 8 50 > "$M/scene.env"
   "$root/pipelines/mri2mri-scene.sh" "$M" 106 190 "$M" |
     "$PY" -c 'import json,sys; s=json.load(sys.stdin); s["output"]["nodal_displacement_csv"]=sys.argv[1]; s["output"].pop("mesh", None); s.setdefault("solver", {}).update(json.loads(sys.argv[2])); print(json.dumps(s))' \

@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 #include "fem/boundary/node_set.hpp"
@@ -176,6 +177,43 @@ TEST(FemScene, BuildsNodeSetsAndLinearDisplacement) {
   } catch (const reg::Error& e) {
     EXPECT_NE(std::string(e.what()).find("boundaries[0].nodes: selects no node"), std::string::npos) << e.what();
   }
+}
+
+// A "list" of mesh (corner) node indices on a tet10 model also prescribes the midpoints of the
+// edges joining two listed nodes (the motion the linear element gives that edge), and no other
+// midpoint: without them a prescribed corner motion bent the edges (docs/fem.md, session 6).
+TEST(FemScene, ListSelectionOnTet10AddsTheMidpointsOfListedEdges) {
+  const reg::TetMesh mesh = box_tet_mesh(3, 3, 3, {0, 0, 0}, {30, 30, 30});
+  std::vector<int> corners;
+  for (std::size_t i = 0; i < mesh.nodes.size(); ++i)
+    if (mesh.nodes[i][2] == 0) corners.push_back(static_cast<int>(i));
+  json j = base_scene();
+  j["boundaries"] = json::array();
+  j["boundaries"].push_back({{"type", "linear-displacement"},
+                             {"nodes", {{"list", corners}}},
+                             {"from_point_mm", {0, 0, 0}},
+                             {"to_point_mm", {30, 0, 0}},
+                             {"from_displacement_mm", {0, 0, 0}},
+                             {"to_displacement_mm", {3, -6, 0}}});
+  j["solver"]["element"] = "tet10";
+  const FeModel m = build_model(parse_scene(j, "/x/scene.json"), mesh);
+  std::map<int, Eigen::Vector3d> value;
+  for (const auto& c : m.constraints) value[c.dof / 3][c.dof % 3] = c.value_mm;
+  int mids = 0;
+  for (const auto& [node, u] : value) {
+    const Eigen::Vector3d& x = m.nodes[node];
+    EXPECT_EQ(x[2], 0.0) << "node " << node << " is not on the listed face";
+    EXPECT_NEAR(u[0], 3 * x[0] / 30, 1e-12);
+    EXPECT_NEAR(u[1], -6 * x[0] / 30, 1e-12);
+    mids += node >= m.mesh_node_count;
+  }
+  // Every midpoint of the z = 0 face's triangle edges (the face's 3x3 grid, 2 triangles per
+  // square: 24 grid edges + 9 diagonals) and only those.
+  EXPECT_EQ(mids, 33);
+  EXPECT_EQ(value.size(), corners.size() + 33);
+  // The linear model is unchanged: the list as given.
+  j["solver"]["element"] = "tet4";
+  EXPECT_EQ(build_model(parse_scene(j, "/x/scene.json"), mesh).constraints.size(), 3 * corners.size());
 }
 
 TEST(FemScene, EndToEndThroughFiles) {

@@ -2,11 +2,16 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <Eigen/Geometry>
+
 #include <cmath>
 #include <functional>
 #include <random>
+#include <utility>
+#include <vector>
 
 #include "fem/boundary/node_set.hpp"
+#include "fem/element/tet_element.hpp"
 #include "fem/load/traction.hpp"
 #include "fem/mesh/structured_mesh.hpp"
 #include "fem/solver/assembler.hpp"
@@ -38,9 +43,11 @@ Eigen::VectorXd symmetric_product(const SparsePattern& P, const std::vector<doub
   return y;
 }
 
-double tangent_error(ElementType type, const Material& mat, double amplitude, double stabilisation = 0.0) {
+double tangent_error(ElementType type, const Material& mat, double amplitude, double stabilisation = 0.0,
+                     int tet10_points = 4) {
   FeModel m = model_from_mesh(box_tet_mesh(2, 2, 2, {0, 0, 0}, {10, 8, 12}), type, "box");
   m.pressure_stabilisation = stabilisation;
+  m.tet10_quadrature_points = tet10_points;
   m.materials = {mat};
   m.gravity_m_s2 = {3, -9.81, 2};
   // Two materials so that ANP pressure nodes split at the interface.
@@ -118,11 +125,81 @@ TEST(FemAssembler, TangentMatchesFiniteDifferences) {
   }
 }
 
+// The 14-point tet10 rule (Walkington, degree 5): the weights sum to the volume and every
+// monomial x^i y^j z^k of degree ≤ 5 is integrated exactly on a general straight-sided tet
+// (reference: the 4-point rule is exact to degree 2 only, so degree 3 must differ there).
+TEST(FemElement, Tet10FourteenPointRuleIsExactToDegreeFive) {
+  std::vector<Eigen::Vector3d> X = {{0.3, -0.2, 0.1}, {2.1, 0.4, -0.3}, {0.5, 1.7, 0.2}, {-0.1, 0.6, 1.9}};
+  for (auto [a, b] : {std::pair{0, 1}, {1, 2}, {0, 2}, {0, 3}, {1, 3}, {2, 3}}) X.push_back(0.5 * (X[a] + X[b]));
+  // Exact integrals from the 1-point-per-monomial barycentric formula on the affine map:
+  // ∫ L0^a L1^b L2^c L3^d dV = 6 V a! b! c! d! / (a + b + c + d + 3)!; expand x in L.
+  const double V = (X[1] - X[0]).cross(X[2] - X[0]).dot(X[3] - X[0]) / 6;
+  auto fact = [](int n) { return std::tgamma(n + 1.0); };
+  std::vector<QuadraturePoint> q14, q4;
+  ASSERT_TRUE(tet_quadrature(X, q14, 0.0, 14));
+  ASSERT_TRUE(tet_quadrature(X, q4, 0.0, 4));
+  ASSERT_EQ(q14.size(), 14u);
+  auto point = [&](const QuadraturePoint& q) {
+    Eigen::Vector3d x = Eigen::Vector3d::Zero();
+    for (int n = 0; n < 10; ++n) x += q.N[n] * X[n];
+    return x;
+  };
+  // Exact value of ∫ x^i y^j z^k by the multinomial expansion of x = Σ L_a X_a.
+  auto exact = [&](int i, int j, int k) {
+    double total = 0;
+    const int deg = i + j + k;
+    // Enumerate the assignment of each of the deg factors to a corner: sum over exponent tuples.
+    std::vector<int> f;
+    for (int t = 0; t < i; ++t) f.push_back(0);
+    for (int t = 0; t < j; ++t) f.push_back(1);
+    for (int t = 0; t < k; ++t) f.push_back(2);
+    const int combos = static_cast<int>(std::pow(4, deg));
+    for (int c = 0; c < combos; ++c) {
+      int e[4] = {0, 0, 0, 0}, cc = c;
+      double coef = 1;
+      for (int t = 0; t < deg; ++t) {
+        const int corner = cc % 4;
+        cc /= 4;
+        ++e[corner];
+        coef *= X[corner][f[t]];
+      }
+      total += coef * 6 * V * fact(e[0]) * fact(e[1]) * fact(e[2]) * fact(e[3]) / fact(deg + 3);
+    }
+    return total;
+  };
+  double w = 0;
+  for (const auto& q : q14) w += q.weight_mm3;
+  EXPECT_NEAR(w, V, 1e-14 * V);
+  bool degree3_differs = false;
+  for (int i = 0; i <= 5; ++i)
+    for (int j = 0; i + j <= 5; ++j)
+      for (int k = 0; i + j + k <= 5; ++k) {
+        double s14 = 0, s4 = 0;
+        for (const auto& q : q14) s14 += q.weight_mm3 * std::pow(point(q)[0], i) * std::pow(point(q)[1], j) * std::pow(point(q)[2], k);
+        for (const auto& q : q4) s4 += q.weight_mm3 * std::pow(point(q)[0], i) * std::pow(point(q)[1], j) * std::pow(point(q)[2], k);
+        const double ex = exact(i, j, k);
+        EXPECT_NEAR(s14, ex, 1e-12 * (1 + std::abs(ex))) << i << j << k;
+        if (i + j + k <= 2) {
+          EXPECT_NEAR(s4, ex, 1e-12 * (1 + std::abs(ex))) << i << j << k;
+        }
+        if (i + j + k == 3 && std::abs(s4 - ex) > 1e-6 * (1 + std::abs(ex))) degree3_differs = true;
+      }
+  EXPECT_TRUE(degree3_differs);
+  std::vector<QuadraturePoint> bad;
+  EXPECT_THROW(tet_quadrature(X, bad, 0.0, 5), reg::Error);
+}
+
+TEST(FemAssembler, Tet10FourteenPointTangentMatchesFiniteDifferences) {
+  for (auto form : {VolumetricForm::Quadratic, VolumetricForm::Ogden})
+    EXPECT_LT(tangent_error(ElementType::Tet10, neo(500, 20000, form), 0.4, 0.0, 14), 1e-6);
+}
+
 // Homogeneous deformation prescribed on the boundary: interior nodes reproduce it exactly.
 TEST(FemSolver, PatchTestIsExact) {
   Eigen::Matrix3d G;
   G << 0.05, 0.02, -0.01, 0.01, -0.03, 0.02, 0.015, 0.0, 0.04;
-  for (auto type : {ElementType::Tet4, ElementType::Tet4LockingFree, ElementType::Tet10}) {
+  for (int variant = 0; variant < 4; ++variant) {  // tet4, tet4-locking-free, tet10, tet10 with 14 points
+    const ElementType type = variant == 0 ? ElementType::Tet4 : variant == 1 ? ElementType::Tet4LockingFree : ElementType::Tet10;
     for (auto model : {MaterialModel::NeoHookean, MaterialModel::LinearElastic}) {
       reg::TetMesh mesh = box_tet_mesh(3, 3, 3, {0, 0, 0}, {10, 10, 10});
       // Perturb interior nodes so that the mesh is irregular.
@@ -132,6 +209,7 @@ TEST(FemSolver, PatchTestIsExact) {
         if ((x.array() > 0.1).all() && (x.array() < 9.9).all()) x += Eigen::Vector3d(U(rng), U(rng), U(rng));
       FeModel m = model_from_mesh(mesh, type, "patch");
       m.pressure_stabilisation = model == MaterialModel::NeoHookean ? 5.0 : 0.0;  // ANP: stabilised, plain
+      if (variant == 3) m.tet10_quadrature_points = 14;
       Material mat = neo(1000, 50000);
       mat.model = model;
       mat.density_kg_m3 = 0;
@@ -146,8 +224,48 @@ TEST(FemSolver, PatchTestIsExact) {
       double err = 0;
       for (std::size_t n = 0; n < m.node_count(); ++n)
         err = std::max(err, (r.u.segment<3>(3 * n) - G * m.nodes[n]).norm());
-      EXPECT_LT(err, 1e-9) << to_string(type);
+      EXPECT_LT(err, 1e-9) << to_string(type) << " variant " << variant;
     }
+  }
+}
+
+// Nearly incompressible analytic case for the 14-point tet10: the bar under self-weight at
+// ν = 0.4999 (K/G ≈ 1.7e4, linear elastic). Its exact solution is quadratic, so tet10 with the
+// degree-5 rule (exact for the degree-2 stiffness integrand of straight tets) reproduces
+// ΔL = ρgL²/(2E) to round-off however close ν is to 0.5 (no locking), as the 4-point rule does.
+TEST(FemSolver, Tet10FourteenPointNearlyIncompressibleBarIsExact) {
+  const double L = 100, E = 1e5, nu = 0.4999, rho = 1000, g = 9.81;
+  const double expected = rho * g * std::pow(L * 1e-3, 2) / (2 * E) * 1e3;  // mm
+  for (int points : {14, 4}) {
+    FeModel m = model_from_mesh(box_tet_mesh(2, 2, 4, {0, 0, 0}, {10, 10, L}), ElementType::Tet10, "bar");
+    m.tet10_quadrature_points = points;
+    Material mat;
+    mat.model = MaterialModel::LinearElastic;
+    mat.shear_modulus_pa = E / (2 * (1 + nu));
+    mat.bulk_modulus_pa = bulk_from_poisson(mat.shear_modulus_pa, nu);
+    mat.density_kg_m3 = rho;
+    m.materials = {mat};
+    m.gravity_m_s2 = {0, 0, -g};
+    for (int n : nodes_on_plane(m, {0, 0, 0}, {1, 0, 0}, 1e-9)) set_constraint(m, 3 * n, 0);
+    for (int n : nodes_on_plane(m, {0, 0, 0}, {0, 1, 0}, 1e-9)) set_constraint(m, 3 * n + 1, 0);
+    for (int n : nodes_on_plane(m, {0, 0, L}, {0, 0, 1}, 1e-9)) {
+      const Eigen::Vector3d& x = m.nodes[n];
+      set_constraint(m, 3 * n + 2, nu * rho * g * 1e-3 * (x[0] * x[0] + x[1] * x[1]) / (2 * E));
+    }
+    const SolveResult r = solve(m, {}, reg::null_progress());
+    ASSERT_TRUE(r.converged) << r.failure;
+    // ΔL at the bottom, and the lateral contraction ux = −ν ε x at the top corner (10, 10, L),
+    // where the axial strain is largest: ε = ρgL/E (the weight of the whole bar).
+    const auto bottom = nodes_on_plane(m, {0, 0, 0}, {0, 0, 1}, 1e-9);
+    EXPECT_NEAR(-r.u[3 * bottom.front() + 2], expected, 1e-8 * expected) << points;
+    const double eps = rho * g * 1e-3 * L / E;
+    int corners = 0;
+    for (int n : nodes_on_plane(m, {0, 0, L}, {0, 0, 1}, 1e-9)) {
+      if (m.nodes[n][0] != 10 || m.nodes[n][1] != 10) continue;
+      EXPECT_NEAR(r.u[3 * n], -nu * eps * 10, 1e-9) << points;
+      ++corners;
+    }
+    EXPECT_EQ(corners, 1);
   }
 }
 
@@ -308,6 +426,16 @@ TEST(FemSolver, ResultsDoNotDependOnThreadCount) {
   omp_set_num_threads(saved);
   ASSERT_TRUE(c.converged && d.converged);
   EXPECT_EQ((c.u - d.u).cwiseAbs().maxCoeff(), 0.0);
+  // And tet10 with the 14-point rule.
+  FeModel t = gravity_box(ElementType::Tet10, 240, 12000, 2);
+  t.tet10_quadrature_points = 14;
+  omp_set_num_threads(1);
+  const SolveResult e = solve(t, {}, reg::null_progress());
+  omp_set_num_threads(2);
+  const SolveResult f = solve(t, {}, reg::null_progress());
+  omp_set_num_threads(saved);
+  ASSERT_TRUE(e.converged && f.converged);
+  EXPECT_EQ((e.u - f.u).cwiseAbs().maxCoeff(), 0.0);
 }
 
 TEST(FemSolver, NewtonAndBfgsAgree) {

@@ -61,6 +61,15 @@ std::map<std::pair<int, int>, int> edge_midpoints(const FeModel& m) {
   return mid;
 }
 
+std::vector<int> with_edge_midpoints(const FeModel& m, std::vector<int> nodes) {
+  if (m.nodes_per_element != 10) return finish(std::move(nodes));
+  std::vector<char> in(m.nodes.size(), 0);
+  for (int n : nodes) in.at(n) = 1;
+  for (const auto& [edge, mid] : edge_midpoints(m))
+    if (in[edge.first] && in[edge.second]) nodes.push_back(mid);
+  return finish(std::move(nodes));
+}
+
 std::vector<int> nodes_of_surface(const FeModel& m, const reg::TetMesh& mesh, const std::string& name) {
   const auto& s = find_surface(mesh, name);
   std::vector<int> out;

@@ -1,6 +1,10 @@
 #include "fem/element/tet_element.hpp"
 
 #include <Eigen/LU>
+#include <array>
+#include <utility>
+
+#include "reg/core/error.hpp"
 
 namespace fem {
 
@@ -20,7 +24,8 @@ void tet10_shape(double xi, double eta, double zeta, double N[10], double dN[10]
   }
 }
 
-bool tet_quadrature(const std::vector<Eigen::Vector3d>& X, std::vector<QuadraturePoint>& points, double min_det) {
+bool tet_quadrature(const std::vector<Eigen::Vector3d>& X, std::vector<QuadraturePoint>& points, double min_det,
+                    int tet10_points) {
   points.clear();
   if (X.size() == 4) {
     Eigen::Matrix3d D;
@@ -37,9 +42,34 @@ bool tet_quadrature(const std::vector<Eigen::Vector3d>& X, std::vector<Quadratur
     points.push_back(q);
     return true;
   }
-  // Keast/Gauss 4-point rule in barycentric coordinates.
-  const double a = 0.5854101966249685, b = 0.1381966011250105;
-  const double pts[4][3] = {{b, b, b}, {a, b, b}, {b, a, b}, {b, b, a}};
+  reg::require(tet10_points == 4 || tet10_points == 14, "tet10 quadrature: use 4 or 14 points");
+  // Barycentric (ξ, η, ζ) and weights on the unit tet (volume 1/6).
+  std::vector<std::array<double, 4>> pts;  // ξ, η, ζ, weight
+  if (tet10_points == 4) {
+    // Keast/Gauss 4-point rule.
+    const double a = 0.5854101966249685, b = 0.1381966011250105;
+    pts = {{b, b, b, 1.0 / 24}, {a, b, b, 1.0 / 24}, {b, a, b, 1.0 / 24}, {b, b, a, 1.0 / 24}};
+  } else {
+    // Walkington's 14-point degree-5 rule: two orbits (a, b, b, b) and one (c, c, d, d).
+    const double a1 = 0.06734224221008846, w1 = 0.01878132095300216;
+    const double a2 = 0.7217942490673306, w2 = 0.012248840519393338;
+    const double c = 0.045503704125658205, w3 = 0.007091003462847427;
+    for (const auto& [a, w] : {std::pair{a1, w1}, std::pair{a2, w2}}) {
+      const double b = (1 - a) / 3;
+      for (int i = 0; i < 4; ++i) {
+        double L[4] = {b, b, b, b};
+        L[i] = a;
+        pts.push_back({L[1], L[2], L[3], w});
+      }
+    }
+    const double d = 0.5 - c;
+    for (int i = 0; i < 4; ++i)
+      for (int j = i + 1; j < 4; ++j) {
+        double L[4] = {d, d, d, d};
+        L[i] = L[j] = c;
+        pts.push_back({L[1], L[2], L[3], w3});
+      }
+  }
   for (const auto& p : pts) {
     double N[10], dN[10][3];
     tet10_shape(p[0], p[1], p[2], N, dN);
@@ -50,7 +80,7 @@ bool tet_quadrature(const std::vector<Eigen::Vector3d>& X, std::vector<Quadratur
     if (!(det > min_det)) return false;
     const Eigen::Matrix3d Jinv = Jm.inverse();
     QuadraturePoint q;
-    q.weight_mm3 = det / 24.0;
+    q.weight_mm3 = det * p[3];
     q.grad.resize(10);
     q.N.assign(N, N + 10);
     for (int n = 0; n < 10; ++n) q.grad[n] = Jinv.transpose() * Eigen::Vector3d(dN[n][0], dN[n][1], dN[n][2]);

@@ -167,7 +167,7 @@ std::vector<int> select(const Ctx& c, const json& n, const std::string& w, const
                                n["near_surface"]["distance_mm"].get<double>() + tol);
     else if (n.contains("boundary"))
       out = boundary_nodes(m);
-    else
+    else {
       for (const auto& v : n["list"]) {
         const int i = v.get<int>();
         if (i < 0 || i >= m.mesh_node_count)
@@ -175,6 +175,8 @@ std::vector<int> select(const Ctx& c, const json& n, const std::string& w, const
                  "node " + std::to_string(i) + " is not in the mesh (" + std::to_string(m.mesh_node_count) + " nodes)");
         out.push_back(i);
       }
+      out = with_edge_midpoints(m, std::move(out));  // tet10: the midpoints of listed edges
+    }
   } catch (const reg::Error& e) {
     if (std::string(e.what()).rfind(c.file, 0) == 0) throw;
     c.fail(w, e.what());
@@ -302,7 +304,7 @@ Scene parse_scene(const json& j, const std::string& path) {
                {"element", "method", "initial_load_step", "min_load_step", "max_load_step", "max_iterations",
                 "target_iterations", "residual_tolerance", "intermediate_residual_tolerance", "line_search", "max_bfgs_updates", "reform_each_step",
                 "extrapolate", "max_steps", "preconditioner", "preconditioner_volumetric_scale", "cg_refresh_iterations",
-                "pressure_stabilisation", "trust_region", "trust_region_max_iterations"});
+                "pressure_stabilisation", "trust_region", "trust_region_max_iterations", "tet10_quadrature"});
     auto& p = s.solver;
     try {
       if (sv.contains("element")) s.element = parse_element_type(text(c, sv["element"], "solver.element"));
@@ -348,6 +350,11 @@ Scene parse_scene(const json& j, const std::string& path) {
         c.fail("solver.pressure_stabilisation", "must be a number ≥ 0 (units of the shear modulus)");
       s.pressure_stabilisation = sv["pressure_stabilisation"].get<double>();
     }
+    if (sv.contains("tet10_quadrature")) {
+      s.tet10_quadrature = integer(c, sv["tet10_quadrature"], "solver.tet10_quadrature");
+      if (s.tet10_quadrature != 4 && s.tet10_quadrature != 14)
+        c.fail("solver.tet10_quadrature", "use 4 or 14 (quadrature points of a tet10)");
+    }
     if (sv.contains("cg_refresh_iterations"))
       p.cg_refresh_iterations = integer(c, sv["cg_refresh_iterations"], "solver.cg_refresh_iterations");
     if (p.max_iterations < 1 || p.target_iterations < 1 || p.max_bfgs_updates < 1 || p.max_steps < 1)
@@ -386,6 +393,7 @@ FeModel build_model(const Scene& s, const reg::TetMesh& mesh) {
   const json& j = s.json;
   FeModel m = model_from_mesh(mesh, s.element, s.mesh_file);
   m.pressure_stabilisation = s.pressure_stabilisation;
+  m.tet10_quadrature_points = s.tet10_quadrature;
   // Materials: later entries override earlier ones.
   std::vector<int> assigned(m.element_count(), -1);
   const json& mats = j["materials"];

@@ -152,7 +152,7 @@ Assembler::Assembler(const FeModel& model) : model_(model) {
   // Quadrature data.
   std::vector<QuadraturePoint> qp;
   std::vector<Eigen::Vector3d> X(npe_);
-  nq_ = npe_ == 4 ? 1 : 4;
+  nq_ = npe_ == 4 ? 1 : model.tet10_quadrature_points;
   grad_.resize(ne * nq_ * npe_ * 3);
   weight_.resize(ne * nq_);
   shape_.resize(ne * nq_ * npe_);
@@ -160,7 +160,7 @@ Assembler::Assembler(const FeModel& model) : model_(model) {
   f_ext_ = Eigen::VectorXd::Zero(3 * nn);
   for (std::size_t e = 0; e < ne; ++e) {
     for (int a = 0; a < npe_; ++a) X[a] = model.nodes[model.node_of(e, a)];
-    if (!tet_quadrature(X, qp, 0.0))
+    if (!tet_quadrature(X, qp, 0.0, nq_ == 1 ? 4 : nq_))
       reg::fail("tetrahedron " + std::to_string(e) + " is inverted or degenerate in the reference configuration");
     const Material& mat = model.materials.at(model.element_material[e]);
     const Eigen::Vector3d b = 1e-3 * mat.density_kg_m3 * model.gravity_m_s2;  // Pa/mm

@@ -18,6 +18,7 @@ CookMembraneResult solve_cook_membrane(const CookMembraneParams& c, SolverParams
   FeModel m = model_from_mesh(cook_membrane_mesh(c.elements_per_edge, t, c.layers), c.element, "cook");
   m.materials = {c.material};
   m.materials[0].density_kg_m3 = 0;
+  m.pressure_stabilisation = c.pressure_stabilisation;
   if (c.out_of_plane == CookOutOfPlane::PlaneStrain)
     for (std::size_t i = 0; i < m.node_count(); ++i) set_constraint(m, 3 * static_cast<int>(i) + 2, 0);
   if (half)

@@ -31,6 +31,12 @@ std::vector<int> boundary_nodes(const FeModel& model);
 
 // Edge (a, b) → midpoint node, for 10-node models (empty for linear ones).
 std::map<std::pair<int, int>, int> edge_midpoints(const FeModel& model);
+// `nodes` (corner nodes, e.g. a list of mesh node indices) with, for a 10-node model, the
+// midpoint of every element edge whose two ends are both in `nodes` (sorted, unique). A
+// displacement prescribed on the corners of an edge then holds along the whole edge, as it
+// does for the linear element (without it the midpoints stay free and a prescribed motion of
+// the corners bends the edge: the tet10 inversions at the phantom's sliding surface).
+std::vector<int> with_edge_midpoints(const FeModel& model, std::vector<int> nodes);
 // Boundary faces (corner node triples, outward) whose corners are all in `nodes`.
 std::vector<Eigen::Vector3i> boundary_faces_within(const FeModel& model, const std::vector<int>& nodes);
 

@@ -44,6 +44,9 @@ struct FeModel {
   // Tet4LockingFree: element share of the volumetric energy, in units of the shear modulus
   // (α = min(1, β μ/K); see fem/solver/assembler.hpp). 0: pure averaged nodal pressure.
   double pressure_stabilisation = 0.0;
+  // Tet10: quadrature points per element, 4 (degree 2, default) or 14 (degree 5; see
+  // fem/element/tet_element.hpp: the 4-point rule misses a folding element under large strain).
+  int tet10_quadrature_points = 4;
   int mesh_node_count = 0;  // nodes of the input mesh (a tet10 built from tet4 appends midpoints)
 
   std::size_t node_count() const { return nodes.size(); }

@@ -28,7 +28,8 @@
 //    projection on from→to (clamped), seed 000's pectoral sliding.
 // NODES: one of {"plane": {"point_mm", "normal"}}, {"box": {"min_mm", "max_mm"}},
 //   {"label": L}, {"surface": "name"} (Gmsh physical surface), {"near_surface": {"surface",
-//   "distance_mm"}}, {"list": [i, ...]} (mesh node indices), {"boundary": true}; optional
+//   "distance_mm"}}, {"list": [i, ...]} (mesh node indices; a tet10 model adds the midpoint of every edge
+//   whose two ends are listed), {"boundary": true}; optional
 //   "tolerance_mm" (default 1e-6). An empty node set is an error naming the boundary.
 // solver: element ("tet4" | "tet4-locking-free" | "tet10"), method ("newton-krylov" | "bfgs" |
 //   "newton"), initial_load_step, min_load_step, max_load_step, max_iterations, target_iterations,
@@ -37,7 +38,8 @@
 //   preconditioner_volumetric_scale, cg_refresh_iterations (see fem/solver/solver.hpp),
 //   trust_region ("auto" | "always" | "never"), trust_region_max_iterations,
 //   pressure_stabilisation (β ≥ 0, tet4-locking-free: the element share of the volumetric
-//   energy in units of μ, default 0; see fem/solver/assembler.hpp).
+//   energy in units of μ, default 0; see fem/solver/assembler.hpp), tet10_quadrature (4 |
+//   14 points per tet10, default 4; see fem/element/tet_element.hpp).
 // output: mesh (.vtu with point data displacement_mm), nodal_displacement_csv
 //   (node,x,y,z,ux,uy,uz in mm, the mesh file's node order), report (.json).
 #include <nlohmann/json.hpp>
@@ -55,6 +57,7 @@ struct Scene {
   std::string mesh_file;  // resolved against the scene's directory
   ElementType element = ElementType::Tet4LockingFree;
   double pressure_stabilisation = FeModel{}.pressure_stabilisation;  // solver.pressure_stabilisation
+  int tet10_quadrature = FeModel{}.tet10_quadrature_points;           // solver.tet10_quadrature
   SolverParams solver;
   std::string output_mesh, output_csv, output_report;  // resolved; empty when not asked for
 };

@@ -39,6 +39,7 @@ struct CookMembraneParams {
   double traction_pa = 62500.0;  // 1 N on the 16 mm² face of a 1 mm slab
   CookOutOfPlane out_of_plane = CookOutOfPlane::PlaneStrain;
   int load_steps = 10;  // fixed Δλ = 1/load_steps (the solver may still cut back)
+  double pressure_stabilisation = 0.0;  // tet4-locking-free: β (FeModel::pressure_stabilisation)
 };
 
 struct CookMembraneResult {
