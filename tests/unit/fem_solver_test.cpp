@@ -438,6 +438,34 @@ TEST(FemSolver, ResultsDoNotDependOnThreadCount) {
   EXPECT_EQ((e.u - f.u).cwiseAbs().maxCoeff(), 0.0);
 }
 
+// The linear predictor (SolverParams::linear_predictor) spreads a prescribed boundary motion
+// into the interior before the first Newton iteration. A block of 4 layers whose top face is
+// pushed down by 30 % of its height in one load step: applied to the top nodes alone, the
+// motion (3 mm) crushes the top layer (2.5 mm thick), so the step is cut back; the predictor
+// spreads it over the height and the one step converges, to the same equilibrium.
+TEST(FemSolver, LinearPredictorSpreadsThePrescribedMotion) {
+  FeModel m = model_from_mesh(box_tet_mesh(2, 2, 4, {0, 0, 0}, {10, 10, 10}), ElementType::Tet10, "block");
+  m.materials = {neo(200, 10000)};
+  for (int i : nodes_on_plane(m, {0, 0, 0}, {0, 0, 1}, 1e-9))
+    for (int k = 0; k < 3; ++k) set_constraint(m, 3 * i + k, 0);
+  for (int i : nodes_on_plane(m, {0, 0, 10}, {0, 0, 1}, 1e-9)) set_constraint(m, 3 * i + 2, -3.0);
+  // Symmetry planes x = 0 and y = 0.
+  for (int i : nodes_on_plane(m, {0, 0, 0}, {1, 0, 0}, 1e-9)) set_constraint(m, 3 * i, 0);
+  for (int i : nodes_on_plane(m, {0, 0, 0}, {0, 1, 0}, 1e-9)) set_constraint(m, 3 * i + 1, 0);
+  SolverParams p;
+  p.initial_load_step = 1.0;
+  const SolveResult a = solve(m, p, reg::null_progress());
+  p.linear_predictor = true;
+  const SolveResult b = solve(m, p, reg::null_progress());
+  ASSERT_TRUE(a.converged && b.converged) << a.failure << b.failure;
+  EXPECT_LT((a.u - b.u).cwiseAbs().maxCoeff(), 1e-4);
+  EXPECT_GT(a.steps.size(), 1u);  // cut back: the top layer inverted
+  EXPECT_EQ(b.steps.size(), 1u);  // one step with the predictor
+  EXPECT_LT(b.report.iterations, a.report.iterations);
+  std::printf("compressed block: %zu load steps, %d iterations without the predictor; %zu, %d with\n", a.steps.size(),
+              a.report.iterations, b.steps.size(), b.report.iterations);
+}
+
 TEST(FemSolver, NewtonAndBfgsAgree) {
   FeModel m = gravity_box(ElementType::Tet4, 240, 12000, 4);
   SolverParams p;

@@ -304,7 +304,7 @@ Scene parse_scene(const json& j, const std::string& path) {
                {"element", "method", "initial_load_step", "min_load_step", "max_load_step", "max_iterations",
                 "target_iterations", "residual_tolerance", "intermediate_residual_tolerance", "line_search", "max_bfgs_updates", "reform_each_step",
                 "extrapolate", "max_steps", "preconditioner", "preconditioner_volumetric_scale", "cg_refresh_iterations",
-                "pressure_stabilisation", "trust_region", "trust_region_max_iterations", "tet10_quadrature"});
+                "pressure_stabilisation", "trust_region", "trust_region_max_iterations", "tet10_quadrature", "linear_predictor"});
     auto& p = s.solver;
     try {
       if (sv.contains("element")) s.element = parse_element_type(text(c, sv["element"], "solver.element"));
@@ -334,6 +334,8 @@ Scene parse_scene(const json& j, const std::string& path) {
     if (sv.contains("reform_each_step"))
       p.reform_each_step = boolean(c, sv["reform_each_step"], "solver.reform_each_step");
     if (sv.contains("extrapolate")) p.extrapolate = boolean(c, sv["extrapolate"], "solver.extrapolate");
+    if (sv.contains("linear_predictor"))
+      p.linear_predictor = boolean(c, sv["linear_predictor"], "solver.linear_predictor");
     if (sv.contains("max_steps")) p.max_steps = integer(c, sv["max_steps"], "solver.max_steps");
     if (sv.contains("preconditioner")) {
       const std::string pc = text(c, sv["preconditioner"], "solver.preconditioner");

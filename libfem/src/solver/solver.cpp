@@ -356,6 +356,51 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
     if (ok) {
       asmb.apply_constraints(nullptr, &R);
       r0 = rn = R.norm();
+    }
+    // Linear predictor (where the secant extrapolation has no previous step): the prescribed
+    // increment d spread into the interior by the tangent at the last converged state u₀,
+    //     K_ff δ_f = −R_f(u₀; λ + Δλ) − K_fc d_c,   u = u₀ + d + δ,
+    // kept when it evaluates and lowers the residual (or rescues a load increment that
+    // inverted an element next to a prescribed surface: the tet10 phantom's first step).
+    if (params.linear_predictor && (dl_prev == 0 || !params.extrapolate) && !model.constraints.empty()) {
+      Eigen::VectorXd d = Eigen::VectorXd::Zero(ndof), b, dp;
+      for (const auto& c : model.constraints) d[c.dof] = ut[c.dof] - res.u[c.dof];
+      const Evaluation e0 = asmb.evaluate(res.u, lt, &b, &K);
+      std::string pwhy;
+      if (e0.ok && d.cwiseAbs().maxCoeff() > 0) {
+        sym_matvec(asmb.pattern(), K, d, Kd);
+        b = -(b + Kd);
+        asmb.apply_constraints(&K, &b);
+        const bool fok = krylov && !element_prec ? factorise_matrix(K, res.u, rec, pwhy) : factorise_at(res.u, lt, rec, pwhy);
+        if (fok) {
+          const CgResult cg = pcg(asmb.pattern(), K, chol, b, 1e-6, params.cg_max_iterations, dp);
+          rec.cg_iterations += cg.iterations;
+          total_cg += cg.iterations;
+          un = res.u + d + dp;
+          const Evaluation ep = asmb.evaluate(un, lt, &Rn, nullptr);
+          bool taken = false;
+          const double before = ok ? rn : std::numeric_limits<double>::infinity();
+          if (ep.ok) {
+            asmb.apply_constraints(nullptr, &Rn);
+            if (!ok || Rn.norm() < rn) {
+              taken = true;
+              if (!ok) r0 = b.norm();  // the linearised residual the step has to remove
+              ut = un;
+              R = Rn;
+              rn = Rn.norm();
+              energy = ep.energy;
+              ok = true;
+              why.clear();
+            }
+          }
+          if (params.trace)
+            progress.message("λ " + num(lt) + ": linear predictor " + (taken ? "taken" : "not taken") + ", |R| " +
+                             num(ep.ok ? Rn.norm() : std::numeric_limits<double>::infinity()) + " against " +
+                             num(before) + ", cg " + std::to_string(cg.iterations));
+        }
+      }
+    }
+    if (ok) {
       rec.residual0 = r0;
       if (params.extrapolate && dl_prev > 0) {
         un = ut + (dl / dl_prev) * (res.u - u_prev);

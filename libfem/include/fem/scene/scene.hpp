@@ -33,7 +33,8 @@
 //   "tolerance_mm" (default 1e-6). An empty node set is an error naming the boundary.
 // solver: element ("tet4" | "tet4-locking-free" | "tet10"), method ("newton-krylov" | "bfgs" |
 //   "newton"), initial_load_step, min_load_step, max_load_step, max_iterations, target_iterations,
-//   residual_tolerance, intermediate_residual_tolerance, line_search, max_bfgs_updates, reform_each_step, extrapolate, max_steps,
+//   residual_tolerance, intermediate_residual_tolerance, line_search, max_bfgs_updates, reform_each_step, extrapolate,
+//   linear_predictor (false: see fem/solver/solver.hpp), max_steps,
 //   preconditioner ("tangent" | "element": newton-krylov's factor for tet4-locking-free),
 //   preconditioner_volumetric_scale, cg_refresh_iterations (see fem/solver/solver.hpp),
 //   trust_region ("auto" | "always" | "never"), trust_region_max_iterations,
