@@ -357,12 +357,13 @@ SolveResult solve(const FeModel& model, const SolverParams& params, reg::Progres
       asmb.apply_constraints(nullptr, &R);
       r0 = rn = R.norm();
     }
-    // Linear predictor (where the secant extrapolation has no previous step): the prescribed
+    // Linear predictor (where the secant extrapolation has no previous step, or the increment
+    // applied to the prescribed nodes alone inverted an element): the prescribed
     // increment d spread into the interior by the tangent at the last converged state u₀,
     //     K_ff δ_f = −R_f(u₀; λ + Δλ) − K_fc d_c,   u = u₀ + d + δ,
     // kept when it evaluates and lowers the residual (or rescues a load increment that
     // inverted an element next to a prescribed surface: the tet10 phantom's first step).
-    if (params.linear_predictor && (dl_prev == 0 || !params.extrapolate) && !model.constraints.empty()) {
+    if (params.linear_predictor && (dl_prev == 0 || !params.extrapolate || !ok) && !model.constraints.empty()) {
       Eigen::VectorXd d = Eigen::VectorXd::Zero(ndof), b, dp;
       for (const auto& c : model.constraints) d[c.dof] = ut[c.dof] - res.u[c.dof];
       const Evaluation e0 = asmb.evaluate(res.u, lt, &b, &K);

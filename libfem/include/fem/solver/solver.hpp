@@ -102,7 +102,7 @@ struct SolverParams {
   double trust_region_accept = 1e-4;     // accept a step when actual/predicted energy decrease > this
   bool extrapolate = true;         // predictor u + (Δλ/Δλ_prev)(u − u_prev)
   // Linear predictor for a step without a previous one to extrapolate from (the first, and its
-  // retries): the prescribed-displacement increment spread into the interior by one solve with
+  // retries) or whose increment inverts an element: the prescribed-displacement increment spread into the interior by one solve with
   // the tangent at the last converged state (see solver.cpp); off by default (docs/fem.md,
   // session 6: the tet10 phantom's first increment).
   bool linear_predictor = false;
