@@ -38,6 +38,8 @@ int main(int argc, char** argv) {
   app.add_option("--steps", steps, "Load steps");
   app.add_option("--method", method, "newton-krylov, newton or bfgs");
   double beta = 0;
+  int tet10_points = 4;
+  app.add_option("--tet10-quadrature", tet10_points, "tet10: quadrature points, 4 or 14");
   app.add_option("--pressure-stabilisation", beta, "tet4-locking-free: β, the element share of the volumetric energy in units of μ");
   CLI11_PARSE(app, argc, argv);
   std::setvbuf(stdout, nullptr, _IOLBF, 0);
@@ -48,6 +50,7 @@ int main(int argc, char** argv) {
     c.thickness_mm = thickness;
     c.load_steps = steps;
     c.pressure_stabilisation = beta;
+    c.tet10_quadrature_points = tet10_points;
     if (oop == "free")
       c.out_of_plane = fem::CookOutOfPlane::FreeSlab;
     else if (oop == "half")
@@ -75,8 +78,9 @@ int main(int argc, char** argv) {
     }
     fem::SolverParams p;
     p.method = fem::parse_nonlinear_method(method);
-    std::printf("Cook %s, %s, %s (β %g), %d layer(s) through %.3g mm, %d load steps, %d threads\n", kase.c_str(),
-                oop.c_str(), element.c_str(), beta, layers, thickness, steps, omp_get_max_threads());
+    std::printf("Cook %s, %s, %s (β %g, tet10 %d points), %d layer(s) through %.3g mm, %d load steps, %d threads\n",
+                kase.c_str(), oop.c_str(), element.c_str(), beta, tet10_points, layers, thickness, steps,
+                omp_get_max_threads());
     std::printf("%4s %8s %8s %10s %10s %12s %6s %6s %8s %8s\n", "n", "tets", "dofs", "uy(48,52)", "uy(48,60)",
                 "uy(48,60,t)", "steps", "iters", "cpu s", "wall s");
     for (int n : ns) {

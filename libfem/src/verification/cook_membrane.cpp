@@ -19,6 +19,7 @@ CookMembraneResult solve_cook_membrane(const CookMembraneParams& c, SolverParams
   m.materials = {c.material};
   m.materials[0].density_kg_m3 = 0;
   m.pressure_stabilisation = c.pressure_stabilisation;
+  m.tet10_quadrature_points = c.tet10_quadrature_points;
   if (c.out_of_plane == CookOutOfPlane::PlaneStrain)
     for (std::size_t i = 0; i < m.node_count(); ++i) set_constraint(m, 3 * static_cast<int>(i) + 2, 0);
   if (half)

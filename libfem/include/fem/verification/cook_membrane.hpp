@@ -40,6 +40,7 @@ struct CookMembraneParams {
   CookOutOfPlane out_of_plane = CookOutOfPlane::PlaneStrain;
   int load_steps = 10;  // fixed Δλ = 1/load_steps (the solver may still cut back)
   double pressure_stabilisation = 0.0;  // tet4-locking-free: β (FeModel::pressure_stabilisation)
+  int tet10_quadrature_points = 4;      // tet10: 4 or 14 (FeModel::tet10_quadrature_points)
 };
 
 struct CookMembraneResult {
