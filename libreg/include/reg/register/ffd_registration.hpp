@@ -4,7 +4,7 @@
 // image pyramid, maximising normalised mutual information (Studholme 1999) with a cubic
 // B-spline Parzen joint histogram and its analytic gradient — or SSD / NCC for mono-modal
 // pairs — minus bending-energy, linear-elastic and log-Jacobian penalties, by Polak–Ribière
-// conjugate gradient with a line search in mm; folding is detected on the voxel grid and
+// conjugate gradient (or L-BFGS) with a line search in mm; folding is detected on the voxel grid and
 // corrected after every level.
 //
 // Conventions: world mm RAS+; the result T maps fixed points to moving points and the
@@ -34,6 +34,11 @@ namespace reg {
 
 // Normalisation of the data term (session 4b; off by default, docs/register.md).
 enum class MetricNormalisation { Off, On };
+// The optimiser of every level (session 5, docs/register.md): Polak–Ribière conjugate gradient
+// with the NiftyReg-style line search, or L-BFGS with a backtracking Armijo line search; both take
+// steps in mm (the largest control point moves at most max_step_voxels voxels per iteration).
+enum class FfdOptimiser { CG, LBFGS };
+const char* ffd_optimiser_name(FfdOptimiser o);
 
 struct FfdParams {
   SimilarityMetric metric = SimilarityMetric::NMI;
@@ -75,6 +80,15 @@ struct FfdParams {
   int min_level_size = 16;       // an image axis stops halving below this many voxels
   bool correct_folding = true;   // after each level, remove det J ≤ jacobian_floor
   double jacobian_floor = 0.02;  // target minimum det J of the folding correction
+  // Session 5: the optimiser (CG default; see FfdOptimiser) and L-BFGS's number of correction pairs.
+  FfdOptimiser optimiser = FfdOptimiser::CG;
+  int lbfgs_memory = 7;
+  // Continuation in the bending weight (session 5; 1 = off): > 1 first minimises every level with
+  // this factor × its bending weight, then with the weight itself, from the stiff stage's end (a
+  // homotopy from stiff to soft: the path, not the objective, changes). Off by default: on phantom
+  // seeds 1-5, 4 took the mono-modal median from 0.203 to 0.180 mm at an unchanged multi-modal
+  // median, not the goal's 0.178, at 1.4x the CPU (docs/register.md, session 5).
+  double bending_continuation = 1;
 };
 
 struct FfdResult {
