@@ -826,6 +826,37 @@ nlohmann::json level_report(int l, const ImageF& level, std::size_t samples, con
 
 // ---- optimiser ----------------------------------------------------------------------------
 
+namespace {
+// The largest Euclidean length over consecutive blocks of `block` entries (one control point's
+// displacement): the optimisers' gradient norm and direction scale, in the units of v.
+double largest_block_length(const std::vector<double>& v, int block) {
+  const std::size_t n = v.size(), b = static_cast<std::size_t>(std::max(1, block));
+  double largest = 0;
+  for (std::size_t i = 0; i < n; i += b) {
+    double l2 = 0;
+    for (std::size_t k = 0; k < b && i + k < n; ++k) l2 += v[i + k] * v[i + k];
+    largest = std::max(largest, l2);
+  }
+  return std::sqrt(largest);
+}
+
+// Both optimisers' stopping rule: the relative energy decrease stayed below `tolerance` for three
+// iterations in a row (one small step alone is often a line-search artefact).
+class RelativeDecreaseStop {
+ public:
+  explicit RelativeDecreaseStop(double tolerance) : tolerance_(tolerance) {}
+  bool converged(double f_old, double f) {
+    if (f_old - f < tolerance_ * std::max(std::abs(f), 1e-12)) return ++small_ >= 3;
+    small_ = 0;
+    return false;
+  }
+
+ private:
+  double tolerance_;
+  int small_ = 0;
+};
+}  // namespace
+
 CgResult minimise_cg(std::vector<double>& x, const std::function<double(const std::vector<double>&)>& value,
                      const std::function<double(const std::vector<double>&, std::vector<double>&)>& value_grad,
                      const CgParams& p, const std::function<void(int, double)>& after_step) {
@@ -836,7 +867,7 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
   ++res.evaluations;
   double step = p.max_step;
   bool steepest = true;
-  int small = 0;
+  RelativeDecreaseStop stop(p.tolerance);
   for (int it = 0; it < p.max_iterations; ++it) {
     if (!std::isfinite(f)) break;
     // Polak–Ribière direction (β clipped at 0 = automatic restart).
@@ -859,13 +890,7 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
       beta = 0;
     }
     // Normalise: the largest block (node) moves by one unit (mm) per unit step.
-    double maxlen = 0;
-    for (std::size_t i = 0; i < n; i += static_cast<std::size_t>(p.block)) {
-      double l2 = 0;
-      for (int b = 0; b < p.block && i + b < n; ++b) l2 += d[i + b] * d[i + b];
-      maxlen = std::max(maxlen, l2);
-    }
-    maxlen = std::sqrt(maxlen);
+    const double maxlen = largest_block_length(d, p.block);
     if (!(maxlen > 0)) {
       res.converged = true;
       break;
@@ -911,21 +936,13 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
     ++res.evaluations;
     steepest = false;
     if (after_step) after_step(it, f);
-    if (f_old - f < p.tolerance * std::max(std::abs(f), 1e-12)) {
-      if (++small >= 3) {
-        res.converged = true;
-        break;
-      }
-    } else {
-      small = 0;
+    if (stop.converged(f_old, f)) {
+      res.converged = true;
+      break;
     }
   }
   res.value = f;
-  for (std::size_t i = 0; i < n; i += static_cast<std::size_t>(p.block)) {
-    double l2 = 0;
-    for (int b = 0; b < p.block && i + b < n; ++b) l2 += g[i + b] * g[i + b];
-    res.gradient_norm = std::max(res.gradient_norm, std::sqrt(l2));
-  }
+  res.gradient_norm = largest_block_length(g, p.block);
   return res;
 }
 
@@ -934,28 +951,18 @@ CgResult minimise_lbfgs(std::vector<double>& x, const std::function<double(const
                         const CgParams& p, int memory, const std::function<void(int, double)>& after_step) {
   CgResult res;
   const std::size_t n = x.size();
-  const std::size_t block = static_cast<std::size_t>(std::max(1, p.block));
   const int m = std::max(1, memory);
   auto dot = [n](const std::vector<double>& a, const std::vector<double>& b) {
     double s = 0;
     for (std::size_t i = 0; i < n; ++i) s += a[i] * b[i];
     return s;
   };
-  auto max_block = [&](const std::vector<double>& v) {
-    double mx = 0;
-    for (std::size_t i = 0; i < n; i += block) {
-      double l2 = 0;
-      for (std::size_t b = 0; b < block && i + b < n; ++b) l2 += v[i + b] * v[i + b];
-      mx = std::max(mx, l2);
-    }
-    return std::sqrt(mx);
-  };
   std::vector<double> g(n), d(n), trial(n), g_new(n), q(n);
   std::vector<std::vector<double>> S, Y;  // correction pairs, oldest first
   std::vector<double> rho;
   double f = value_grad(x, g);
   ++res.evaluations;
-  int small = 0;
+  RelativeDecreaseStop stop(p.tolerance);
   for (int it = 0; it < p.max_iterations; ++it) {
     if (!std::isfinite(f)) break;
     const bool steepest = S.empty();
@@ -981,7 +988,7 @@ CgResult minimise_lbfgs(std::vector<double>& x, const std::function<double(const
       for (std::size_t i = 0; i < n; ++i) d[i] = -g[i];
       slope = dot(d, g);
     }
-    const double len = max_block(d);
+    const double len = largest_block_length(d, p.block);
     if (!(len > 0) || !(slope < 0)) {
       res.converged = true;  // zero gradient
       break;
@@ -1051,17 +1058,13 @@ CgResult minimise_lbfgs(std::vector<double>& x, const std::function<double(const
     const double f_old = f;
     f = f_new;
     if (after_step) after_step(it, f);
-    if (f_old - f < p.tolerance * std::max(std::abs(f), 1e-12)) {
-      if (++small >= 3) {
-        res.converged = true;
-        break;
-      }
-    } else {
-      small = 0;
+    if (stop.converged(f_old, f)) {
+      res.converged = true;
+      break;
     }
   }
   res.value = f;
-  res.gradient_norm = max_block(g);
+  res.gradient_norm = largest_block_length(g, p.block);
   return res;
 }
 
