@@ -336,6 +336,27 @@ struct FfdCase {
     });
   }
 };
+
+// The same registration on 1 and on 3 OpenMP threads (its results must not depend on the count).
+std::pair<FfdResult, FfdResult> run_on_one_and_three_threads(const FfdParams& p, const ImageF& fixed,
+                                                             const ImageF& moving) {
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  auto a = FfdRegistration(p).run(fixed, moving, null_progress());
+  omp_set_num_threads(3);
+  auto b = FfdRegistration(p).run(fixed, moving, null_progress());
+  omp_set_num_threads(saved);
+  return {std::move(a), std::move(b)};
+}
+
+// Both lattices hold bit-identical control-point coefficients.
+::testing::AssertionResult identical_coefficients(const FfdResult& a, const FfdResult& b) {
+  const auto &ca = a.transform.coefficients(), &cb = b.transform.coefficients();
+  if (ca.size() != cb.size()) return ::testing::AssertionFailure() << ca.size() << " vs " << cb.size() << " nodes";
+  for (std::size_t i = 0; i < ca.size(); ++i)
+    if (ca[i] != cb[i]) return ::testing::AssertionFailure() << "node " << i << " differs";
+  return ::testing::AssertionSuccess();
+}
 }  // namespace
 
 TEST(FfdRegistration, RecoversASmoothDeformationMonoAndMultiModal) {
@@ -448,15 +469,8 @@ TEST(FfdRegistration, ResultsDoNotDependOnTheThreadCount) {
   p.max_iterations = 10;
   p.log_jacobian = 1e-3;
   p.linear_elastic = 1e-3;
-  const int saved = omp_get_max_threads();
-  omp_set_num_threads(1);
-  const auto a = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
-  omp_set_num_threads(3);
-  const auto b = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
-  omp_set_num_threads(saved);
-  ASSERT_EQ(a.transform.coefficients().size(), b.transform.coefficients().size());
-  for (std::size_t i = 0; i < a.transform.coefficients().size(); ++i)
-    ASSERT_EQ(a.transform.coefficients()[i], b.transform.coefficients()[i]) << "node " << i;
+  const auto [a, b] = run_on_one_and_three_threads(p, c.fixed, c.moving);
+  ASSERT_TRUE(identical_coefficients(a, b));
   EXPECT_EQ(a.report.iterations, b.report.iterations);
 }
 
@@ -473,9 +487,7 @@ TEST(FfdRegistration, ImageLevelsDecoupleThePyramidFromTheLattice) {
   FfdParams same = p;
   same.image_levels = 2;
   const auto b = FfdRegistration(same).run(c.fixed, c.moving, null_progress());
-  ASSERT_EQ(a.transform.coefficients().size(), b.transform.coefficients().size());
-  for (std::size_t i = 0; i < a.transform.coefficients().size(); ++i)
-    ASSERT_EQ(a.transform.coefficients()[i], b.transform.coefficients()[i]) << "node " << i;
+  ASSERT_TRUE(identical_coefficients(a, b));
   EXPECT_EQ(a.report.details["image_levels"].get<int>(), 2);
   EXPECT_EQ(a.report.details["levels"][0]["grid"][0].get<int>(), 16);
   FfdParams one = p;
@@ -539,14 +551,8 @@ TEST(FfdRegistration, SampleJitterIsDeterministicAndInterpolatesTheFixedImage) {
   p.max_iterations = 10;
   p.sample_jitter = 0.5;
   FfdCase big(32, {2, 2, 2}, false);
-  const int saved = omp_get_max_threads();
-  omp_set_num_threads(1);
-  const auto a = FfdRegistration(p).run(big.fixed, big.moving, null_progress());
-  omp_set_num_threads(3);
-  const auto b = FfdRegistration(p).run(big.fixed, big.moving, null_progress());
-  omp_set_num_threads(saved);
-  for (std::size_t i = 0; i < a.transform.coefficients().size(); ++i)
-    ASSERT_EQ(a.transform.coefficients()[i], b.transform.coefficients()[i]) << "node " << i;
+  const auto [a, b] = run_on_one_and_three_threads(p, big.fixed, big.moving);
+  ASSERT_TRUE(identical_coefficients(a, b));
   EXPECT_DOUBLE_EQ(a.report.details["sample_jitter"].get<double>(), 0.5);
   const double before = rmse_zero(big.g, big.amp, 12), after = field_rmse(a.transform, big.g, big.amp, 12);
   EXPECT_LT(after, 0.2 * before) << "before " << before << " after " << after;
@@ -575,14 +581,8 @@ TEST(FfdRegistration, FixedDomainOverlapKeepsAnOffsetGridIdentityPairAtIdentity)
   p.bending = 0.3;
   const auto drop = FfdRegistration(p).run(fixed, moving, null_progress());
   p.overlap = FfdOverlap::FixedDomain;
-  const int saved = omp_get_max_threads();
-  omp_set_num_threads(1);
-  const auto a = FfdRegistration(p).run(fixed, moving, null_progress());
-  omp_set_num_threads(3);
-  const auto b = FfdRegistration(p).run(fixed, moving, null_progress());
-  omp_set_num_threads(saved);
-  for (std::size_t i = 0; i < a.transform.coefficients().size(); ++i)
-    ASSERT_EQ(a.transform.coefficients()[i], b.transform.coefficients()[i]) << "node " << i;
+  const auto [a, b] = run_on_one_and_three_threads(p, fixed, moving);
+  ASSERT_TRUE(identical_coefficients(a, b));
   const double e_drop = field_rmse(drop.transform, gf, 0, 0), e_fixed = field_rmse(a.transform, gf, 0, 0);
   std::printf("offset-grid identity pair, field RMS: drop %.4f mm, fixed-domain %.4f mm\n", e_drop, e_fixed);
   EXPECT_EQ(a.report.details["overlap"].get<std::string>(), "fixed-domain");
@@ -719,15 +719,8 @@ TEST(FfdRegistration, LbfgsRecoversTheDeformationAndIsThreadIndependent) {
   FfdCase c(32, {2, 2, 2}, true);
   p.spacing_mm = 12;
   p.max_iterations = 10;
-  const int saved = omp_get_max_threads();
-  omp_set_num_threads(1);
-  const auto a = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
-  omp_set_num_threads(3);
-  const auto b = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
-  omp_set_num_threads(saved);
-  ASSERT_EQ(a.transform.coefficients().size(), b.transform.coefficients().size());
-  for (std::size_t i = 0; i < a.transform.coefficients().size(); ++i)
-    ASSERT_EQ(a.transform.coefficients()[i], b.transform.coefficients()[i]) << "node " << i;
+  const auto [a, b] = run_on_one_and_three_threads(p, c.fixed, c.moving);
+  ASSERT_TRUE(identical_coefficients(a, b));
   EXPECT_EQ(a.report.iterations, b.report.iterations);
   p.lbfgs_memory = 0;
   EXPECT_THROW(FfdRegistration(p).run(c.fixed, c.moving, null_progress()), Error);
@@ -746,8 +739,7 @@ TEST(FfdRegistration, BendingContinuationRunsAStiffStageFirst) {
   const auto plain = FfdRegistration(p).run(mono.fixed, mono.moving, null_progress());
   p.bending_continuation = 1;
   const auto one = FfdRegistration(p).run(mono.fixed, mono.moving, null_progress());
-  for (std::size_t i = 0; i < plain.transform.coefficients().size(); ++i)
-    ASSERT_EQ(plain.transform.coefficients()[i], one.transform.coefficients()[i]) << "node " << i;
+  ASSERT_TRUE(identical_coefficients(plain, one));
   EXPECT_EQ(one.report.details["levels"][0]["continuation_iterations"], 0);
   p.bending_continuation = 4;
   const auto cont = FfdRegistration(p).run(mono.fixed, mono.moving, null_progress());
