@@ -233,25 +233,37 @@ TEST(FemSolver, PatchTestIsExact) {
 // ν = 0.4999 (K/G ≈ 1.7e4, linear elastic). Its exact solution is quadratic, so tet10 with the
 // degree-5 rule (exact for the degree-2 stiffness integrand of straight tets) reproduces
 // ΔL = ρgL²/(2E) to round-off however close ν is to 0.5 (no locking), as the 4-point rule does.
+namespace {
+// A 10 x 10 x L mm bar hanging under its own weight (linear elastic, Young's modulus E Pa, Poisson
+// ratio nu, density rho): symmetry planes x = 0 and y = 0, the top z = L held in z at the exact
+// small-strain displacement uz = ν ρ g (x² + y²) / (2E) (lateral contraction bends the top face).
+// The exact solution is quadratic, so tet10 reproduces ΔL = ρ g L² / (2E) to round-off.
+constexpr double kBarL = 100, kBarE = 1e5, kBarRho = 1000, kBarG = 9.81;
+FeModel hanging_bar(ElementType type, int layers, double nu) {
+  FeModel m = model_from_mesh(box_tet_mesh(2, 2, layers, {0, 0, 0}, {10, 10, kBarL}), type, "bar");
+  Material mat;
+  mat.model = MaterialModel::LinearElastic;
+  mat.shear_modulus_pa = kBarE / (2 * (1 + nu));
+  mat.bulk_modulus_pa = bulk_from_poisson(mat.shear_modulus_pa, nu);
+  mat.density_kg_m3 = kBarRho;
+  m.materials = {mat};
+  m.gravity_m_s2 = {0, 0, -kBarG};
+  for (int n : nodes_on_plane(m, {0, 0, 0}, {1, 0, 0}, 1e-9)) set_constraint(m, 3 * n, 0);
+  for (int n : nodes_on_plane(m, {0, 0, 0}, {0, 1, 0}, 1e-9)) set_constraint(m, 3 * n + 1, 0);
+  for (int n : nodes_on_plane(m, {0, 0, kBarL}, {0, 0, 1}, 1e-9)) {
+    const Eigen::Vector3d& x = m.nodes[n];
+    set_constraint(m, 3 * n + 2, nu * kBarRho * kBarG * 1e-3 * (x[0] * x[0] + x[1] * x[1]) / (2 * kBarE));
+  }
+  return m;
+}
+}  // namespace
+
 TEST(FemSolver, Tet10FourteenPointNearlyIncompressibleBarIsExact) {
-  const double L = 100, E = 1e5, nu = 0.4999, rho = 1000, g = 9.81;
+  const double L = kBarL, E = kBarE, nu = 0.4999, rho = kBarRho, g = kBarG;
   const double expected = rho * g * std::pow(L * 1e-3, 2) / (2 * E) * 1e3;  // mm
   for (int points : {14, 4}) {
-    FeModel m = model_from_mesh(box_tet_mesh(2, 2, 4, {0, 0, 0}, {10, 10, L}), ElementType::Tet10, "bar");
+    FeModel m = hanging_bar(ElementType::Tet10, 4, nu);
     m.tet10_quadrature_points = points;
-    Material mat;
-    mat.model = MaterialModel::LinearElastic;
-    mat.shear_modulus_pa = E / (2 * (1 + nu));
-    mat.bulk_modulus_pa = bulk_from_poisson(mat.shear_modulus_pa, nu);
-    mat.density_kg_m3 = rho;
-    m.materials = {mat};
-    m.gravity_m_s2 = {0, 0, -g};
-    for (int n : nodes_on_plane(m, {0, 0, 0}, {1, 0, 0}, 1e-9)) set_constraint(m, 3 * n, 0);
-    for (int n : nodes_on_plane(m, {0, 0, 0}, {0, 1, 0}, 1e-9)) set_constraint(m, 3 * n + 1, 0);
-    for (int n : nodes_on_plane(m, {0, 0, L}, {0, 0, 1}, 1e-9)) {
-      const Eigen::Vector3d& x = m.nodes[n];
-      set_constraint(m, 3 * n + 2, nu * rho * g * 1e-3 * (x[0] * x[0] + x[1] * x[1]) / (2 * E));
-    }
     const SolveResult r = solve(m, {}, reg::null_progress());
     ASSERT_TRUE(r.converged) << r.failure;
     // ΔL at the bottom, and the lateral contraction ux = −ν ε x at the top corner (10, 10, L),
@@ -269,28 +281,11 @@ TEST(FemSolver, Tet10FourteenPointNearlyIncompressibleBarIsExact) {
   }
 }
 
-// Bar hanging under its own weight, symmetry planes x=0, y=0, top z=L held in z: the exact
-// small-strain solution is quadratic, so tet10 reproduces ΔL = ρgL²/(2E) to round-off.
+// The hanging bar (hanging_bar above): tet10 exact to round-off, tet4 (16 layers) within 1 %.
 TEST(FemSolver, BarUnderSelfWeight) {
-  const double L = 100, E = 1e5, nu = 0.3, rho = 1000, g = 9.81;
-  const double expected = rho * g * std::pow(L * 1e-3, 2) / (2 * E) * 1e3;  // mm
+  const double expected = kBarRho * kBarG * std::pow(kBarL * 1e-3, 2) / (2 * kBarE) * 1e3;  // mm
   for (auto type : {ElementType::Tet10, ElementType::Tet4}) {
-    FeModel m =
-        model_from_mesh(box_tet_mesh(2, 2, type == ElementType::Tet10 ? 4 : 16, {0, 0, 0}, {10, 10, L}), type, "bar");
-    Material mat;
-    mat.model = MaterialModel::LinearElastic;
-    mat.shear_modulus_pa = E / (2 * (1 + nu));
-    mat.bulk_modulus_pa = bulk_from_poisson(mat.shear_modulus_pa, nu);
-    mat.density_kg_m3 = rho;
-    m.materials = {mat};
-    m.gravity_m_s2 = {0, 0, -g};
-    for (int n : nodes_on_plane(m, {0, 0, 0}, {1, 0, 0}, 1e-9)) set_constraint(m, 3 * n, 0);
-    for (int n : nodes_on_plane(m, {0, 0, 0}, {0, 1, 0}, 1e-9)) set_constraint(m, 3 * n + 1, 0);
-    // The exact top displacement uz = νρg(x² + y²)/(2E) (lateral contraction bends the top face).
-    for (int n : nodes_on_plane(m, {0, 0, L}, {0, 0, 1}, 1e-9)) {
-      const Eigen::Vector3d& x = m.nodes[n];
-      set_constraint(m, 3 * n + 2, nu * rho * g * 1e-3 * (x[0] * x[0] + x[1] * x[1]) / (2 * E));
-    }
+    FeModel m = hanging_bar(type, type == ElementType::Tet10 ? 4 : 16, 0.3);
     const SolveResult r = solve(m, {}, reg::null_progress());
     ASSERT_TRUE(r.converged) << r.failure;
     const auto bottom = nodes_on_plane(m, {0, 0, 0}, {0, 0, 1}, 1e-9);
