@@ -4,6 +4,9 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#ifdef __SSE2__
+#include <emmintrin.h>
+#endif
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -344,10 +347,32 @@ inline bool cubic(const ImageF& c, const std::vector<unsigned char>& bad, const 
       iz[a] = mirror_index(f0[2] - 1 + a, s[2]) * sz;
     }
   }
-  // Accumulate the 16 x-rows weighted by their y·z weights (4-wide, vectorisable), then one dot
-  // product with the x weights: 16 multiply-adds of 4 floats for the value, 48 with the gradient.
+  // Accumulate the 16 x-rows weighted by their y·z weights (4-wide), then one dot product with
+  // the x weights: 16 multiply-adds of 4 floats for the value, 48 with the gradient. With SSE the
+  // 4 lanes are one register and an interior row is one unaligned load; every lane does the
+  // scalar code's multiply and add in the same order (no FMA): bit-identical results.
   const float* v = c.voxels.data();
-  float acc[4] = {0, 0, 0, 0}, accy[4] = {0, 0, 0, 0}, accz[4] = {0, 0, 0, 0};
+  float acc[4], accy[4], accz[4];
+#ifdef __SSE2__
+  const bool contiguous = ix[3] - ix[0] == 3;
+  __m128 vacc = _mm_setzero_ps(), vaccy = _mm_setzero_ps(), vaccz = _mm_setzero_ps();
+  for (int k = 0; k < 4; ++k)
+    for (int j = 0; j < 4; ++j) {
+      const float* row = v + iz[k] + iy[j];
+      const __m128 r = contiguous ? _mm_loadu_ps(row + ix[0]) : _mm_setr_ps(row[ix[0]], row[ix[1]], row[ix[2]], row[ix[3]]);
+      vacc = _mm_add_ps(vacc, _mm_mul_ps(_mm_set1_ps(w[1][j] * w[2][k]), r));
+      if (Gradient) {
+        vaccy = _mm_add_ps(vaccy, _mm_mul_ps(_mm_set1_ps(dw[1][j] * w[2][k]), r));
+        vaccz = _mm_add_ps(vaccz, _mm_mul_ps(_mm_set1_ps(w[1][j] * dw[2][k]), r));
+      }
+    }
+  _mm_storeu_ps(acc, vacc);
+  if (Gradient) {
+    _mm_storeu_ps(accy, vaccy);
+    _mm_storeu_ps(accz, vaccz);
+  }
+#else
+  for (int a = 0; a < 4; ++a) acc[a] = accy[a] = accz[a] = 0;
   for (int k = 0; k < 4; ++k)
     for (int j = 0; j < 4; ++j) {
       const float* row = v + iz[k] + iy[j];
@@ -367,6 +392,7 @@ inline bool cubic(const ImageF& c, const std::vector<unsigned char>& bad, const 
         }
       }
     }
+#endif
   float val = 0, gx = 0, gy = 0, gz = 0;
   for (int a = 0; a < 4; ++a) {
     val += w[0][a] * acc[a];
@@ -475,14 +501,16 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
         double wf[4], wm[4];
         parzen_w(s.fixed[q], fa, wf);
         parzen_w(m, mb, wm);
-        std::int64_t qf[4], qm[4];
+        // Quantised weights are < 2^21 (weights <= 2/3, S <= 20): 32 x 32 -> 64-bit products, exact.
+        std::uint32_t qf[4], qm[4];
         for (int a = 0; a < 4; ++a) {
-          qf[a] = static_cast<std::int64_t>(wf[a] * qscale + 0.5);  // weights >= 0
-          qm[a] = static_cast<std::int64_t>(wm[a] * qscale + 0.5);
+          qf[a] = static_cast<std::uint32_t>(wf[a] * qscale + 0.5);  // weights >= 0
+          qm[a] = static_cast<std::uint32_t>(wm[a] * qscale + 0.5);
         }
         for (int a = 0; a < 4; ++a) {
           std::int64_t* row = h + static_cast<std::size_t>(fa + a) * H + mb;
-          for (int bb = 0; bb < 4; ++bb) row[bb] += qf[a] * qm[bb];
+          for (int bb = 0; bb < 4; ++bb)
+            row[bb] += static_cast<std::int64_t>(static_cast<std::uint64_t>(qf[a]) * qm[bb]);
         }
       }
     }
