@@ -169,12 +169,22 @@ namespace {
 inline const std::array<double, 4>& weights(const AxisTable& a, int order, int i) { return order ? a.dw[i] : a.w[i]; }
 }  // namespace
 
-void synthesize(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c, std::array<int, 3> order,
-                std::vector<Eigen::Vector3d>& dense) {
+namespace {
+// Per-thread scratch of the separable passes, reused between calls (no page faults per evaluation).
+std::vector<Eigen::Vector3d>& scratch(int which) {
+  thread_local std::vector<Eigen::Vector3d> buffers[2];
+  return buffers[which];
+}
+
+// The z and y passes of the synthesis: B(a, j, k) = Σ_b,c B_b(j) B_c(k) coeffs(a, b, c), rows of L0.
+const std::vector<Eigen::Vector3d>& synthesize_zy(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c,
+                                                  std::array<int, 3> order) {
   const int L0 = t.lattice_size[0], L1 = t.lattice_size[1];
-  const int N0 = t.image_size[0], N1 = t.image_size[1], N2 = t.image_size[2];
-  std::vector<Eigen::Vector3d> A(static_cast<std::size_t>(L0) * L1 * N2), B(static_cast<std::size_t>(L0) * N1 * N2);
-  dense.resize(static_cast<std::size_t>(N0) * N1 * N2);
+  const int N1 = t.image_size[1], N2 = t.image_size[2];
+  std::vector<Eigen::Vector3d>& A = scratch(0);
+  std::vector<Eigen::Vector3d>& B = scratch(1);
+  A.resize(static_cast<std::size_t>(L0) * L1 * N2);
+  B.resize(static_cast<std::size_t>(L0) * N1 * N2);
 #pragma omp parallel for schedule(static)
   for (int k = 0; k < N2; ++k) {
     const auto& nz = t.axis[2].node[k];
@@ -197,37 +207,17 @@ void synthesize(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c, s
         B[a + static_cast<std::size_t>(L0) * (j + static_cast<std::size_t>(N1) * k)] = s;
       }
     }
-#pragma omp parallel for schedule(static)
-  for (int k = 0; k < N2; ++k)
-    for (int j = 0; j < N1; ++j) {
-      const Eigen::Vector3d* row = B.data() + static_cast<std::size_t>(L0) * (j + static_cast<std::size_t>(N1) * k);
-      Eigen::Vector3d* out = dense.data() + static_cast<std::size_t>(N0) * (j + static_cast<std::size_t>(N1) * k);
-      for (int i = 0; i < N0; ++i) {
-        const auto& nx = t.axis[0].node[i];
-        const auto& wx = weights(t.axis[0], order[0], i);
-        out[i] = wx[0] * row[nx[0]] + wx[1] * row[nx[1]] + wx[2] * row[nx[2]] + wx[3] * row[nx[3]];
-      }
-    }
+  return B;
 }
 
-void analyze(const LatticeTables& t, const std::vector<Eigen::Vector3d>& dense, std::array<int, 3> order,
-             std::vector<Eigen::Vector3d>& c) {
+// The y and z passes of the analysis, from B (rows of L0 per image row (j, k)); B is scratch(1).
+void analyze_yz(const LatticeTables& t, std::array<int, 3> order, std::vector<Eigen::Vector3d>& c) {
   const int L0 = t.lattice_size[0], L1 = t.lattice_size[1], L2 = t.lattice_size[2];
-  const int N0 = t.image_size[0], N1 = t.image_size[1], N2 = t.image_size[2];
-  std::vector<Eigen::Vector3d> B(static_cast<std::size_t>(L0) * N1 * N2, Eigen::Vector3d::Zero());
-  std::vector<Eigen::Vector3d> A(static_cast<std::size_t>(L0) * L1 * N2, Eigen::Vector3d::Zero());
+  const int N1 = t.image_size[1], N2 = t.image_size[2];
+  const std::vector<Eigen::Vector3d>& B = scratch(1);
+  std::vector<Eigen::Vector3d>& A = scratch(0);
+  A.assign(static_cast<std::size_t>(L0) * L1 * N2, Eigen::Vector3d::Zero());
   c.assign(static_cast<std::size_t>(L0) * L1 * L2, Eigen::Vector3d::Zero());
-#pragma omp parallel for schedule(static)
-  for (int k = 0; k < N2; ++k)
-    for (int j = 0; j < N1; ++j) {
-      Eigen::Vector3d* row = B.data() + static_cast<std::size_t>(L0) * (j + static_cast<std::size_t>(N1) * k);
-      const Eigen::Vector3d* in = dense.data() + static_cast<std::size_t>(N0) * (j + static_cast<std::size_t>(N1) * k);
-      for (int i = 0; i < N0; ++i) {
-        const auto& nx = t.axis[0].node[i];
-        const auto& wx = weights(t.axis[0], order[0], i);
-        for (int q = 0; q < 4; ++q) row[nx[q]] += wx[q] * in[i];
-      }
-    }
 #pragma omp parallel for schedule(static)
   for (int k = 0; k < N2; ++k)
     for (int j = 0; j < N1; ++j) {
@@ -250,6 +240,88 @@ void analyze(const LatticeTables& t, const std::vector<Eigen::Vector3d>& dense, 
         for (int a = 0; a < L0; ++a) out[a] += wz[q] * in[a];
       }
     }
+}
+}  // namespace
+
+void synthesize(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c, std::array<int, 3> order,
+                std::vector<Eigen::Vector3d>& dense) {
+  const int L0 = t.lattice_size[0];
+  const int N0 = t.image_size[0], N1 = t.image_size[1], N2 = t.image_size[2];
+  const std::vector<Eigen::Vector3d>& B = synthesize_zy(t, c, order);
+  dense.resize(static_cast<std::size_t>(N0) * N1 * N2);
+#pragma omp parallel for schedule(static)
+  for (int k = 0; k < N2; ++k)
+    for (int j = 0; j < N1; ++j) {
+      const Eigen::Vector3d* row = B.data() + static_cast<std::size_t>(L0) * (j + static_cast<std::size_t>(N1) * k);
+      Eigen::Vector3d* out = dense.data() + static_cast<std::size_t>(N0) * (j + static_cast<std::size_t>(N1) * k);
+      for (int i = 0; i < N0; ++i) {
+        const auto& nx = t.axis[0].node[i];
+        const auto& wx = weights(t.axis[0], order[0], i);
+        out[i] = wx[0] * row[nx[0]] + wx[1] * row[nx[1]] + wx[2] * row[nx[2]] + wx[3] * row[nx[3]];
+      }
+    }
+}
+
+void synthesize_at(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c, std::array<int, 3> order,
+                   const std::vector<int>& voxels, std::vector<Eigen::Vector3d>& out) {
+  const int L0 = t.lattice_size[0];
+  const int N0 = t.image_size[0];
+  const std::vector<Eigen::Vector3d>& B = synthesize_zy(t, c, order);
+  const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(voxels.size());
+  out.resize(voxels.size());
+#pragma omp parallel for schedule(static)
+  for (std::ptrdiff_t s = 0; s < n; ++s) {
+    const int v = voxels[s], i = v % N0, jk = v / N0;  // jk = j + N1·k: the row's index in B
+    const Eigen::Vector3d* row = B.data() + static_cast<std::size_t>(L0) * jk;
+    const auto& nx = t.axis[0].node[i];
+    const auto& wx = weights(t.axis[0], order[0], i);
+    out[s] = wx[0] * row[nx[0]] + wx[1] * row[nx[1]] + wx[2] * row[nx[2]] + wx[3] * row[nx[3]];
+  }
+}
+
+void analyze(const LatticeTables& t, const std::vector<Eigen::Vector3d>& dense, std::array<int, 3> order,
+             std::vector<Eigen::Vector3d>& c) {
+  const int L0 = t.lattice_size[0];
+  const int N0 = t.image_size[0], N1 = t.image_size[1], N2 = t.image_size[2];
+  std::vector<Eigen::Vector3d>& B = scratch(1);
+  B.assign(static_cast<std::size_t>(L0) * N1 * N2, Eigen::Vector3d::Zero());
+#pragma omp parallel for schedule(static)
+  for (int k = 0; k < N2; ++k)
+    for (int j = 0; j < N1; ++j) {
+      Eigen::Vector3d* row = B.data() + static_cast<std::size_t>(L0) * (j + static_cast<std::size_t>(N1) * k);
+      const Eigen::Vector3d* in = dense.data() + static_cast<std::size_t>(N0) * (j + static_cast<std::size_t>(N1) * k);
+      for (int i = 0; i < N0; ++i) {
+        const auto& nx = t.axis[0].node[i];
+        const auto& wx = weights(t.axis[0], order[0], i);
+        for (int q = 0; q < 4; ++q) row[nx[q]] += wx[q] * in[i];
+      }
+    }
+  analyze_yz(t, order, c);
+}
+
+bool analyze_at(const LatticeTables& t, const std::vector<int>& voxels, const std::vector<Eigen::Vector3d>& values,
+                std::array<int, 3> order, std::vector<Eigen::Vector3d>& c) {
+  if (!std::is_sorted(voxels.begin(), voxels.end()) || std::adjacent_find(voxels.begin(), voxels.end()) != voxels.end())
+    return false;
+  const int L0 = t.lattice_size[0];
+  const int N0 = t.image_size[0], N1 = t.image_size[1], N2 = t.image_size[2];
+  std::vector<Eigen::Vector3d>& B = scratch(1);
+  B.assign(static_cast<std::size_t>(L0) * N1 * N2, Eigen::Vector3d::Zero());
+  const std::ptrdiff_t slab = static_cast<std::ptrdiff_t>(N0) * N1;
+#pragma omp parallel for schedule(static)
+  for (int k = 0; k < N2; ++k) {
+    // The samples of slab k, in ascending voxel order: the dense pass's order of the non-zero terms.
+    auto s = static_cast<std::size_t>(std::lower_bound(voxels.begin(), voxels.end(), k * slab) - voxels.begin());
+    for (; s < voxels.size() && voxels[s] < (k + 1) * slab; ++s) {
+      const int v = voxels[s], i = v % N0, jk = v / N0;
+      Eigen::Vector3d* row = B.data() + static_cast<std::size_t>(L0) * jk;
+      const auto& nx = t.axis[0].node[i];
+      const auto& wx = weights(t.axis[0], order[0], i);
+      for (int q = 0; q < 4; ++q) row[nx[q]] += wx[q] * values[s];
+    }
+  }
+  analyze_yz(t, order, c);
+  return true;
 }
 
 // ---- metric -------------------------------------------------------------------------------

@@ -69,6 +69,14 @@ void synthesize(const LatticeTables& t, const std::vector<Eigen::Vector3d>& coef
 // The adjoint: coeffs(n) = Σ_v B_n(v) dense(v). Deterministic (no atomics).
 void analyze(const LatticeTables& t, const std::vector<Eigen::Vector3d>& dense, std::array<int, 3> order,
              std::vector<Eigen::Vector3d>& coeffs);
+// synthesize() at the listed voxels (linear indices of the image grid) only: out[s] = dense(voxels[s]),
+// bit-identical to synthesize's values, without the dense image.
+void synthesize_at(const LatticeTables& t, const std::vector<Eigen::Vector3d>& coeffs, std::array<int, 3> order,
+                   const std::vector<int>& voxels, std::vector<Eigen::Vector3d>& out);
+// analyze() of the dense image that is values[s] at voxels[s] and zero elsewhere, bit-identical to it
+// (the zero terms change no sum). voxels must be strictly ascending; returns false (c untouched) if not.
+bool analyze_at(const LatticeTables& t, const std::vector<int>& voxels, const std::vector<Eigen::Vector3d>& values,
+                std::array<int, 3> order, std::vector<Eigen::Vector3d>& coeffs);
 
 // ---- metric -------------------------------------------------------------------------------
 // Fixed samples of one pyramid level and the moving image they are compared with.

@@ -196,12 +196,12 @@ class LevelEnergy {
  private:
   double evaluate(const std::vector<double>& x, std::vector<double>* grad) {
     to_coeffs(x, c_);
-    detail::synthesize(L_.tables, c_, {0, 0, 0}, u_);
+    detail::synthesize_at(L_.tables, c_, {0, 0, 0}, L_.samples.voxel, u_);  // u at the samples only
     const std::size_t ns = L_.samples.voxel.size();
     pos_.resize(ns);
 #pragma omp parallel for schedule(static)
     for (std::ptrdiff_t s = 0; s < static_cast<std::ptrdiff_t>(ns); ++s)
-      pos_[s] = L_.base[s] + L_.R * u_[L_.samples.voxel[s]].cast<float>();
+      pos_[s] = L_.base[s] + L_.R * u_[s].cast<float>();
     last_metric = metric_.evaluate(L_.samples, pos_, grad ? &sg_ : nullptr);
     double e = data_scale_ * last_metric.value;
     if (!std::isfinite(e)) {
@@ -210,14 +210,18 @@ class LevelEnergy {
     }
     std::vector<Eigen::Vector3d> gc;
     if (grad) {
-      // Sample gradient (moving index) → world force per voxel → lattice (adjoint synthesis).
-      // Only sampled voxels carry a force; with every voxel sampled nothing needs zeroing.
-      if (force_.size() != u_.size() || ns != u_.size()) force_.assign(u_.size(), Eigen::Vector3d::Zero());
+      // Sample gradient (moving index) → world force per sample → lattice (adjoint synthesis from
+      // the samples; only sampled voxels carry a force).
+      force_.resize(ns);
       const Eigen::Matrix3f Rt = L_.R.transpose();
 #pragma omp parallel for schedule(static)
       for (std::ptrdiff_t s = 0; s < static_cast<std::ptrdiff_t>(ns); ++s)
-        force_[L_.samples.voxel[s]] = data_scale_ * (Rt * sg_[s]).cast<double>();
-      detail::analyze(L_.tables, force_, {0, 0, 0}, gc);
+        force_[s] = data_scale_ * (Rt * sg_[s]).cast<double>();
+      if (!detail::analyze_at(L_.tables, L_.samples.voxel, force_, {0, 0, 0}, gc)) {
+        std::vector<Eigen::Vector3d> dense(L_.grid.voxel_count(), Eigen::Vector3d::Zero());
+        for (std::size_t s = 0; s < ns; ++s) dense[L_.samples.voxel[s]] += force_[s];
+        detail::analyze(L_.tables, dense, {0, 0, 0}, gc);
+      }
     }
     if (data_only_) {
       if (grad) to_vector(gc, *grad);
@@ -250,10 +254,10 @@ class LevelEnergy {
     std::array<std::vector<Eigen::Vector3d>, 3> col;
     const std::array<std::array<int, 3>, 3> ord = {{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};
     for (int d = 0; d < 3; ++d) detail::synthesize(L_.tables, c_, ord[d], col[d]);
-    const std::ptrdiff_t nv = static_cast<std::ptrdiff_t>(u_.size());
+    const std::ptrdiff_t nv = static_cast<std::ptrdiff_t>(col[0].size());
     std::array<std::vector<Eigen::Vector3d>, 3> r;
     if (gc)
-      for (auto& v : r) v.assign(u_.size(), Eigen::Vector3d::Zero());
+      for (auto& v : r) v.assign(col[0].size(), Eigen::Vector3d::Zero());
     std::vector<double> part(detail::kChunks, 0.0);
     const std::ptrdiff_t chunk = (nv + detail::kChunks - 1) / detail::kChunks;
     const double norm = 1.0 / static_cast<double>(nv);
