@@ -489,9 +489,17 @@ inline bool sample_moving(const SampleSet& s, const Eigen::Vector3f& p_in, float
   return grad ? cubic<true>(s.moving, s.moving_bad, p, value, grad) : cubic<false>(s.moving, s.moving_bad, p, value, nullptr);
 }
 
+// std::floor for the finite bin-unit values of the Parzen window (|v| < 2^31): truncation and a
+// correction, bit-identical to std::floor (−0 included), without the libm call that x86-64's baseline
+// instruction set (no SSE4.1 round) makes of std::floor.
+inline double floor_bin(double v) {
+  const double t = static_cast<double>(static_cast<int>(v));
+  return t > v ? t - 1 : (v == 0 ? v : t);
+}
+
 // Cubic B-spline Parzen weights of the 4 bins floor(v)−1 … floor(v)+2 (inlined: hot path).
 inline void parzen_w(double v, int& first, double w[4]) {
-  const double f = std::floor(v), t = v - f, t2 = t * t, t3 = t2 * t, mt = 1 - t;
+  const double f = floor_bin(v), t = v - f, t2 = t * t, t3 = t2 * t, mt = 1 - t;
   first = static_cast<int>(f) + 1;  // padded index of bin floor(v) − 1 (padding offset 2)
   w[0] = mt * mt * mt * (1.0 / 6);
   w[1] = (3 * t3 - 6 * t2 + 4) * (1.0 / 6);
@@ -500,7 +508,7 @@ inline void parzen_w(double v, int& first, double w[4]) {
 }
 inline void parzen(double v, int& first, double w[4], double dw[4]) {
   parzen_w(v, first, w);
-  const double t = v - std::floor(v), t2 = t * t, mt = 1 - t;
+  const double t = v - floor_bin(v), t2 = t * t, mt = 1 - t;
   dw[0] = -mt * mt / 2;
   dw[1] = (3 * t2 - 4 * t) / 2;
   dw[2] = (-3 * t2 + 2 * t + 1) / 2;
