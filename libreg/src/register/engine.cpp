@@ -369,6 +369,7 @@ inline bool trilinear(const ImageF& img, const Eigen::Vector3f& p_in, float& val
 }
 
 inline int mirror_index(int i, int n) {
+  if (i >= -n + 1 && i < 2 * n - 1) return i < 0 ? -i : i < n ? i : 2 * n - 2 - i;  // within one reflection
   if (n == 1) return 0;
   const int period = 2 * n - 2;
   i = ((i % period) + period) % period;
@@ -518,7 +519,7 @@ inline void parzen(double v, int& first, double w[4], double dw[4]) {
 }  // namespace
 
 MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vector3f>& pos,
-                              std::vector<Eigen::Vector3f>* gradient) const {
+                              std::vector<Eigen::Vector3f>* gradient, const std::vector<std::int64_t>* reuse) const {
   const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(s.voxel.size());
   const std::ptrdiff_t chunk = (n + kChunks - 1) / kChunks;
   // Scratch kept between calls (no reallocation and page faults per evaluation).
@@ -555,7 +556,8 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
     const int threads = 1;
 #endif
     std::vector<std::int64_t>& hist = hist_;
-    hist.assign(static_cast<std::size_t>(threads) * H * H, 0);
+    const bool accumulate = !(reuse && gradient && reuse->size() == static_cast<std::size_t>(H) * H);
+    hist.assign(accumulate ? static_cast<std::size_t>(threads) * H * H : 0, 0);
 #pragma omp parallel num_threads(threads)
     {
 #ifdef _OPENMP
@@ -563,7 +565,7 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
 #else
       const int tid = 0;
 #endif
-      std::int64_t* h = hist.data() + static_cast<std::size_t>(tid) * H * H;
+      std::int64_t* h = accumulate ? hist.data() + static_cast<std::size_t>(tid) * H * H : nullptr;
 #pragma omp for schedule(static)
       for (std::ptrdiff_t q = 0; q < n; ++q) {
         float m;
@@ -577,15 +579,17 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
           if (gradient) mgrad[q].setZero();
         }
         mval[q] = m;
+        if (!accumulate) continue;
         int fa, mb;
         double wf[4], wm[4];
         parzen_w(s.fixed[q], fa, wf);
         parzen_w(m, mb, wm);
-        // Quantised weights are < 2^21 (weights <= 2/3, S <= 20): 32 x 32 -> 64-bit products, exact.
+        // Quantised weights are < 2^21 (weights <= 2/3, S <= 20): 32-bit conversions and 32 x 32 ->
+        // 64-bit products, exact.
         std::uint32_t qf[4], qm[4];
         for (int a = 0; a < 4; ++a) {
-          qf[a] = static_cast<std::uint32_t>(wf[a] * qscale + 0.5);  // weights >= 0
-          qm[a] = static_cast<std::uint32_t>(wm[a] * qscale + 0.5);
+          qf[a] = static_cast<std::uint32_t>(static_cast<std::int32_t>(wf[a] * qscale + 0.5));  // weights >= 0
+          qm[a] = static_cast<std::uint32_t>(static_cast<std::int32_t>(wm[a] * qscale + 0.5));
         }
         for (int a = 0; a < 4; ++a) {
           std::int64_t* row = h + static_cast<std::size_t>(fa + a) * H + mb;
@@ -594,10 +598,15 @@ MetricResult Metric::evaluate(const SampleSet& s, const std::vector<Eigen::Vecto
         }
       }
     }
-    std::vector<std::int64_t> joint_i(hist.begin(), hist.begin() + static_cast<std::ptrdiff_t>(H) * H);
-    for (int t = 1; t < threads; ++t) {
-      const std::int64_t* h = hist.data() + static_cast<std::size_t>(t) * H * H;
-      for (int q = 0; q < H * H; ++q) joint_i[q] += h[q];
+    std::vector<std::int64_t>& joint_i = joint_;
+    if (accumulate) {
+      joint_i.assign(hist.begin(), hist.begin() + static_cast<std::ptrdiff_t>(H) * H);
+      for (int t = 1; t < threads; ++t) {
+        const std::int64_t* h = hist.data() + static_cast<std::size_t>(t) * H * H;
+        for (int q = 0; q < H * H; ++q) joint_i[q] += h[q];
+      }
+    } else {
+      joint_i = *reuse;
     }
     std::int64_t total = 0;
     for (std::int64_t v : joint_i) total += v;

@@ -110,8 +110,13 @@ class Metric {
   Metric(MetricKind kind, int bins) : kind_(kind), bins_(bins) {}
   // positions: moving continuous index per sample. With `gradient`, fills dE/d(index) per
   // sample (zero for excluded samples). Not for concurrent use of one Metric (scratch buffers).
+  // NMI with `gradient` and `joint`: *joint is the integer joint histogram (last_joint()) of an
+  // earlier evaluation at the same positions, reused instead of accumulated again (the result is
+  // bit-identical; only the moving image's gradient and the gradient pass are computed).
   MetricResult evaluate(const SampleSet& s, const std::vector<Eigen::Vector3f>& positions,
-                        std::vector<Eigen::Vector3f>* gradient) const;
+                        std::vector<Eigen::Vector3f>* gradient, const std::vector<std::int64_t>* joint = nullptr) const;
+  // NMI: the integer joint histogram of the last evaluation (empty for SSD / NCC).
+  const std::vector<std::int64_t>& last_joint() const { return joint_; }
   MetricKind kind() const { return kind_; }
   int bins() const { return bins_; }
 
@@ -122,7 +127,7 @@ class Metric {
   mutable std::vector<float> mval_;
   mutable std::vector<Eigen::Vector3f> mgrad_;
   mutable std::vector<unsigned char> ok_;
-  mutable std::vector<std::int64_t> hist_;
+  mutable std::vector<std::int64_t> hist_, joint_;
 };
 
 // ---- the set-up shared by the affine and FFD registrations ---------------------------------

@@ -194,15 +194,51 @@ class LevelEnergy {
   double last_be = 0, last_le = 0, last_lj = 0;
 
  private:
+  // A value-only evaluation kept for a gradient evaluation at the same x (the optimisers evaluate
+  // the gradient where the line search ended: its best or its last trial): the sample positions and
+  // the NMI joint histogram are reused, not recomputed (bit-identical: the same x gives the same sums).
+  struct Snapshot {
+    bool valid = false;
+    double e = 0;
+    std::vector<double> x;
+    std::vector<std::int64_t> joint;
+    std::vector<Eigen::Vector3f> pos;
+  };
+  Snapshot lowest_, last_;  // since the last gradient evaluation: the lowest energy, the last one
+
   double evaluate(const std::vector<double>& x, std::vector<double>* grad) {
+    if (!grad) {
+      const double e = evaluate_at(x, nullptr, nullptr);
+      if (!std::isfinite(e)) return e;
+      Snapshot& keep = (!lowest_.valid || e < lowest_.e) ? lowest_ : last_;
+      if (&keep == &lowest_) last_.valid = false;  // the last evaluation is the lowest one
+      keep.valid = true;
+      keep.e = e;
+      keep.x = x;
+      keep.joint = metric_.last_joint();
+      keep.pos.swap(pos_);
+      return e;
+    }
+    const Snapshot* hit = nullptr;
+    for (const Snapshot* sn : {&lowest_, &last_})
+      if (!hit && sn->valid && sn->x == x) hit = sn;
+    const double e = evaluate_at(x, grad, hit);
+    lowest_.valid = last_.valid = false;
+    return e;
+  }
+
+  double evaluate_at(const std::vector<double>& x, std::vector<double>* grad, const Snapshot* hit) {
     to_coeffs(x, c_);
-    detail::synthesize_at(L_.tables, c_, {0, 0, 0}, L_.samples.voxel, u_);  // u at the samples only
     const std::size_t ns = L_.samples.voxel.size();
-    pos_.resize(ns);
+    if (!hit) {
+      detail::synthesize_at(L_.tables, c_, {0, 0, 0}, L_.samples.voxel, u_);  // u at the samples only
+      pos_.resize(ns);
 #pragma omp parallel for schedule(static)
-    for (std::ptrdiff_t s = 0; s < static_cast<std::ptrdiff_t>(ns); ++s)
-      pos_[s] = L_.base[s] + L_.R * u_[s].cast<float>();
-    last_metric = metric_.evaluate(L_.samples, pos_, grad ? &sg_ : nullptr);
+      for (std::ptrdiff_t s = 0; s < static_cast<std::ptrdiff_t>(ns); ++s)
+        pos_[s] = L_.base[s] + L_.R * u_[s].cast<float>();
+    }
+    last_metric = metric_.evaluate(L_.samples, hit ? hit->pos : pos_, grad ? &sg_ : nullptr,
+                                   hit && !hit->joint.empty() ? &hit->joint : nullptr);
     double e = data_scale_ * last_metric.value;
     if (!std::isfinite(e)) {
       if (grad) grad->assign(x.size(), 0.0);
