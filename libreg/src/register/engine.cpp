@@ -172,17 +172,18 @@ inline const std::array<double, 4>& weights(const AxisTable& a, int order, int i
 namespace {
 // Per-thread scratch of the separable passes, reused between calls (no page faults per evaluation).
 std::vector<Eigen::Vector3d>& scratch(int which) {
-  thread_local std::vector<Eigen::Vector3d> buffers[2];
+  thread_local std::vector<Eigen::Vector3d> buffers[4];
   return buffers[which];
 }
 
-// The z and y passes of the synthesis: B(a, j, k) = Σ_b,c B_b(j) B_c(k) coeffs(a, b, c), rows of L0.
+// The z and y passes of the synthesis: B(a, j, k) = Σ_b,c B_b(j) B_c(k) coeffs(a, b, c), rows of L0,
+// into scratch(into) (1 … 3; scratch(0) holds the z pass).
 const std::vector<Eigen::Vector3d>& synthesize_zy(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c,
-                                                  std::array<int, 3> order) {
+                                                  std::array<int, 3> order, int into = 1) {
   const int L0 = t.lattice_size[0], L1 = t.lattice_size[1];
   const int N1 = t.image_size[1], N2 = t.image_size[2];
   std::vector<Eigen::Vector3d>& A = scratch(0);
-  std::vector<Eigen::Vector3d>& B = scratch(1);
+  std::vector<Eigen::Vector3d>& B = scratch(into);
   A.resize(static_cast<std::size_t>(L0) * L1 * N2);
   B.resize(static_cast<std::size_t>(L0) * N1 * N2);
 #pragma omp parallel for schedule(static)
@@ -277,6 +278,31 @@ void synthesize_at(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c
     const auto& wx = weights(t.axis[0], order[0], i);
     out[s] = wx[0] * row[nx[0]] + wx[1] * row[nx[1]] + wx[2] * row[nx[2]] + wx[3] * row[nx[3]];
   }
+}
+
+void for_each_jacobian(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c,
+                       const std::function<void(std::ptrdiff_t, const Eigen::Matrix3d&)>& f) {
+  const std::array<std::array<int, 3>, 3> ord = {{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};
+  const std::vector<Eigen::Vector3d>* B[3];
+  for (int d = 0; d < 3; ++d) B[d] = &synthesize_zy(t, c, ord[d], 1 + d);
+  const int L0 = t.lattice_size[0];
+  const int N0 = t.image_size[0], N1 = t.image_size[1], N2 = t.image_size[2];
+#pragma omp parallel for schedule(static)
+  for (int k = 0; k < N2; ++k)
+    for (int j = 0; j < N1; ++j) {
+      const std::size_t r = static_cast<std::size_t>(L0) * (j + static_cast<std::size_t>(N1) * k);
+      const std::ptrdiff_t v0 = static_cast<std::ptrdiff_t>(N0) * (j + static_cast<std::ptrdiff_t>(N1) * k);
+      for (int i = 0; i < N0; ++i) {
+        const auto& nx = t.axis[0].node[i];
+        Eigen::Matrix3d G;
+        for (int d = 0; d < 3; ++d) {
+          const Eigen::Vector3d* row = B[d]->data() + r;
+          const auto& wx = weights(t.axis[0], ord[d][0], i);
+          G.col(d) = wx[0] * row[nx[0]] + wx[1] * row[nx[1]] + wx[2] * row[nx[2]] + wx[3] * row[nx[3]];
+        }
+        f(v0 + i, G);
+      }
+    }
 }
 
 void analyze(const LatticeTables& t, const std::vector<Eigen::Vector3d>& dense, std::array<int, 3> order,

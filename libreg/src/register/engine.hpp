@@ -73,6 +73,11 @@ void analyze(const LatticeTables& t, const std::vector<Eigen::Vector3d>& dense, 
 // bit-identical to synthesize's values, without the dense image.
 void synthesize_at(const LatticeTables& t, const std::vector<Eigen::Vector3d>& coeffs, std::array<int, 3> order,
                    const std::vector<int>& voxels, std::vector<Eigen::Vector3d>& out);
+// f(v, G) for every voxel v (linear index) of the image grid, G's columns the field's derivatives along
+// the lattice axes (per mm): column d = synthesize() with order e_d at v, bit-identical, without the
+// three dense images. f is called from several threads at once (distinct v).
+void for_each_jacobian(const LatticeTables& t, const std::vector<Eigen::Vector3d>& coeffs,
+                       const std::function<void(std::ptrdiff_t, const Eigen::Matrix3d&)>& f);
 // analyze() of the dense image that is values[s] at voxels[s] and zero elsewhere, bit-identical to it
 // (the zero terms change no sum). voxels must be strictly ascending; returns false (c untouched) if not.
 bool analyze_at(const LatticeTables& t, const std::vector<int>& voxels, const std::vector<Eigen::Vector3d>& values,

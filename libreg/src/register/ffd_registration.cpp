@@ -352,14 +352,20 @@ DetStats determinants(const Level& L, const std::vector<Eigen::Vector3d>& c, std
                       std::array<std::vector<Eigen::Vector3d>, 3>* cols_out = nullptr) {
   std::array<std::vector<Eigen::Vector3d>, 3> col;
   const std::array<std::array<int, 3>, 3> ord = {{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};
-  for (int d = 0; d < 3; ++d) detail::synthesize(L.tables, c, ord[d], col[d]);
-  const std::ptrdiff_t nv = static_cast<std::ptrdiff_t>(col[0].size());
+  const std::ptrdiff_t nv = static_cast<std::ptrdiff_t>(L.grid.voxel_count());
   det.resize(static_cast<std::size_t>(nv));
+  if (cols_out) {
+    for (int d = 0; d < 3; ++d) detail::synthesize(L.tables, c, ord[d], col[d]);
 #pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t v = 0; v < nv; ++v) {
-    Eigen::Matrix3d G;
-    for (int d = 0; d < 3; ++d) G.col(d) = col[d][v];
-    det[v] = (L.J0_at(static_cast<std::size_t>(v)) + G * L.D.transpose()).determinant();
+    for (std::ptrdiff_t v = 0; v < nv; ++v) {
+      Eigen::Matrix3d G;
+      for (int d = 0; d < 3; ++d) G.col(d) = col[d][v];
+      det[v] = (L.J0_at(static_cast<std::size_t>(v)) + G * L.D.transpose()).determinant();
+    }
+  } else {  // the same values, without the dense derivative images
+    detail::for_each_jacobian(L.tables, c, [&](std::ptrdiff_t v, const Eigen::Matrix3d& G) {
+      det[v] = (L.J0_at(static_cast<std::size_t>(v)) + G * L.D.transpose()).determinant();
+    });
   }
   DetStats s;
   s.voxels = static_cast<std::size_t>(nv);
@@ -744,17 +750,11 @@ ImageF ffd_jacobian_determinant(const BSplineTransform& t, const Geometry& grid)
   const auto* affine = dynamic_cast<const AffineTransform*>(t.initial().get());
   if (aligned && (affine || !t.initial())) {
     const LatticeTables tab = detail::make_tables(grid, t.lattice());
-    std::array<std::vector<Eigen::Vector3d>, 3> col;
-    const std::array<std::array<int, 3>, 3> ord = {{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};
-    for (int d = 0; d < 3; ++d) detail::synthesize(tab, t.coefficients(), ord[d], col[d]);
     const Eigen::Matrix3d J0 = affine ? Eigen::Matrix3d(affine->matrix().topLeftCorner<3, 3>()) : Eigen::Matrix3d::Identity();
     const Eigen::Matrix3d D = grid.direction;
-#pragma omp parallel for schedule(static)
-    for (std::ptrdiff_t v = 0; v < static_cast<std::ptrdiff_t>(det.voxels.size()); ++v) {
-      Eigen::Matrix3d G;
-      for (int d = 0; d < 3; ++d) G.col(d) = col[d][v];
+    detail::for_each_jacobian(tab, t.coefficients(), [&](std::ptrdiff_t v, const Eigen::Matrix3d& G) {
       det.voxels[v] = static_cast<float>((J0 + G * D.transpose()).determinant());
-    }
+    });
     return det;
   }
 #pragma omp parallel for schedule(static)
