@@ -216,12 +216,18 @@ void write_nifti2(nifti_image* nim, const std::string& temp, const std::string& 
   if (!ok || !closed) fail_file(path, "writing failed (disk full?)");
 }
 
-void write_nim(nifti_image* nim, const std::string& path, int version = 1) {
+// gzip_mode: the zlib mode of a .nii.gz (nullptr: niftiio's default, "wb").
+void write_nim(nifti_image* nim, const std::string& path, int version = 1, const char* gzip_mode = nullptr) {
   if (!is_nifti_path(path)) fail_file(path, "output must end in .nii or .nii.gz");
   AtomicFile out(path);
   if (nifti_set_filenames(nim, out.temp_path().c_str(), 0, 1) != 0) fail_file(path, "cannot set output name");
+  if (!ends_with(path, ".gz")) gzip_mode = nullptr;
   if (version == 2) {
     write_nifti2(nim, out.temp_path(), path);
+  } else if (gzip_mode) {
+    nim->nifti_type = NIFTI_FTYPE_NIFTI1_1;
+    znzFile fp = nifti_image_write_hdr_img(nim, 1, gzip_mode);  // as nifti_image_write, with the mode
+    if (fp) free(fp);
   } else {
     nim->nifti_type = NIFTI_FTYPE_NIFTI1_1;
     nifti_image_write(nim);
@@ -347,7 +353,9 @@ void write_field(const std::string& path, const DisplacementField& u) {
       if (!std::isfinite(u.voxels[q][c])) fail_file(path, "refusing to write a field with NaN or infinite vectors");
       p[q + c * n] = u.voxels[q][c];
     }
-  write_nim(nim.get(), path);
+  // Run-length deflate: float vectors hardly match as strings (level 6 took 0.45 s for a 12 MB field
+  // and saved 8 %); RLE is ~3.5x faster at the same size and still packs the zero runs.
+  write_nim(nim.get(), path, 1, "wb6R");
 }
 
 }  // namespace reg
