@@ -161,6 +161,72 @@ TEST(BSplineEngine, AnalysisIsTheAdjointOfSynthesis) {
   EXPECT_LT((Sc[img.linear_index(3, 7, 5)] - t.displacement(img.voxel_world(3, 7, 5))).norm(), 1e-9);
 }
 
+// The sample-only synthesis / analysis and the per-voxel Jacobians (session 6) give exactly the dense
+// passes' values: the FFD's fields and reports stay bit-identical.
+TEST(BSplineEngine, SampleSynthesisAnalysisAndJacobiansAreBitIdenticalToTheDensePasses) {
+  Geometry img = cube(13, {1.5, 1.5, 2.5});
+  img.size = {13, 11, 9};
+  const Geometry lat = BSplineTransform::lattice_covering(img, 5);
+  const auto tab = detail::make_tables(img, lat);
+  std::mt19937 rng(7);
+  std::normal_distribution<double> N(0, 1);
+  std::vector<Eigen::Vector3d> c(lat.voxel_count());
+  for (auto& v : c) v = Eigen::Vector3d(N(rng), N(rng), N(rng));
+  std::vector<int> voxels;  // ascending, ~1/3 of the voxels, whole slabs left out
+  for (int v = 0; v < static_cast<int>(img.voxel_count()); ++v)
+    if (v / (13 * 11) != 4 && std::uniform_real_distribution<double>(0, 1)(rng) < 0.35) voxels.push_back(v);
+  std::vector<Eigen::Vector3d> values(voxels.size()), dense(img.voxel_count(), Eigen::Vector3d::Zero()), a, b, Sc, at;
+  for (std::size_t s = 0; s < voxels.size(); ++s) dense[voxels[s]] = values[s] = Eigen::Vector3d(N(rng), N(rng), N(rng));
+  for (std::array<int, 3> ord : {std::array<int, 3>{0, 0, 0}, std::array<int, 3>{1, 0, 0}, std::array<int, 3>{0, 0, 1}}) {
+    detail::synthesize(tab, c, ord, Sc);
+    detail::synthesize_at(tab, c, ord, voxels, at);
+    ASSERT_EQ(at.size(), voxels.size());
+    for (std::size_t s = 0; s < voxels.size(); ++s) EXPECT_EQ(at[s], Sc[voxels[s]]);
+    detail::analyze(tab, dense, ord, a);
+    ASSERT_TRUE(detail::analyze_at(tab, voxels, values, ord, b));
+    EXPECT_EQ(a, b);
+  }
+  std::vector<int> unsorted = voxels;
+  std::swap(unsorted[0], unsorted[1]);
+  EXPECT_FALSE(detail::analyze_at(tab, unsorted, values, {0, 0, 0}, b));
+  std::array<std::vector<Eigen::Vector3d>, 3> col;
+  const std::array<std::array<int, 3>, 3> ord = {{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};
+  for (int d = 0; d < 3; ++d) detail::synthesize(tab, c, ord[d], col[d]);
+  std::vector<int> seen(img.voxel_count(), 0);
+  detail::for_each_jacobian(tab, c, [&](std::ptrdiff_t v, const Eigen::Matrix3d& G) {
+    ++seen[v];
+    for (int d = 0; d < 3; ++d) EXPECT_EQ(Eigen::Vector3d(G.col(d)), col[d][v]);
+  });
+  for (int n : seen) EXPECT_EQ(n, 1);
+}
+
+// NMI with the joint histogram of an earlier value evaluation at the same positions: the same value
+// and gradient as a full evaluation.
+TEST(Metric, NmiGradientFromAReusedJointHistogramIsBitIdentical) {
+  const Geometry g = cube(18, {2, 2, 2});
+  const Texture tex(18);
+  const ImageF f = detail::rescale(make_image(g, tex), {0, 2.5}, 31, 0);
+  const ImageF m = detail::rescale(make_image(g, [&](const Eigen::Vector3d& x) { return tex(x + Eigen::Vector3d(0.9, 0.4, 0)); }),
+                                   {0, 2.5}, 31, 0);
+  detail::SampleSet S = detail::make_samples(f, m, Mask(g, 1), 1.0, MovingInterpolation::Cubic);
+  std::vector<Eigen::Vector3f> pos(S.voxel.size()), other(S.voxel.size()), g1, g2;
+  for (std::size_t s = 0; s < pos.size(); ++s) {
+    const int v = S.voxel[s];
+    pos[s] = Eigen::Vector3f(v % 18 + 0.3f * std::sin(0.5f * v), (v / 18) % 18 + 0.2f, v / 324 - 0.4f);
+    other[s] = pos[s] + Eigen::Vector3f(0.5f, 0, 0);
+  }
+  detail::Metric metric(detail::MetricKind::NMI, 32);
+  const auto full = metric.evaluate(S, pos, &g1);
+  metric.evaluate(S, pos, nullptr);
+  const std::vector<std::int64_t> joint = metric.last_joint();
+  metric.evaluate(S, other, nullptr);  // the scratch now holds another evaluation
+  const auto reused = metric.evaluate(S, pos, &g2, &joint);
+  EXPECT_EQ(full.value, reused.value);
+  EXPECT_EQ(full.valid, reused.valid);
+  ASSERT_EQ(g1.size(), g2.size());
+  for (std::size_t s = 0; s < g1.size(); ++s) EXPECT_EQ(g1[s], g2[s]);
+}
+
 TEST(Metric, NmiGradientMatchesFiniteDifferences) {
   const Geometry g = cube(20, {2, 2, 2});
   const Texture tex(20);
