@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <functional>
 #include <limits>
 
@@ -220,8 +221,10 @@ class LevelEnergy {
       return e;
     }
     const Snapshot* hit = nullptr;
-    for (const Snapshot* sn : {&lowest_, &last_})
-      if (!hit && sn->valid && sn->x == x) hit = sn;
+    for (const Snapshot* sn : {&lowest_, &last_})  // bitwise: −0 and +0 differ, NaN matches itself
+      if (!hit && sn->valid && sn->x.size() == x.size() &&
+          std::memcmp(sn->x.data(), x.data(), x.size() * sizeof(double)) == 0)
+        hit = sn;
     const double e = evaluate_at(x, grad, hit);
     lowest_.valid = last_.valid = false;
     return e;
