@@ -5,7 +5,9 @@
 # and the medians / worst case over the seeds. Pairs are cached in OUT/pairs.
 #
 #   tests/bench/ffd_seeds.sh [BUILD_DIR] [OUT_DIR] [-- extra reg-ffd options]
-#   env: SEEDS ("1 2 3 4 5"), VOXEL (2.0, in-plane mm; slices 2.5 mm), NOISE (10), THREADS (2), TAG (run)
+#   env: SEEDS ("1 2 3 4 5"), VOXEL (2.0, in-plane mm; slices 2.5 mm), NOISE (10), THREADS (2), TAG (run),
+#        OFFSET (0: both images on one grid; F: the moving image on the grid shifted by F voxels along
+#        every axis, as two scans are — same-grid pairs reward the grid coincidence, docs/register.md)
 #
 # One run per seed: read the spread over seeds, not a single row. Prints a markdown table.
 set -euo pipefail
@@ -13,22 +15,22 @@ src="$(cd "$(dirname "$0")/../.." && pwd)"
 build="${1:-$src/build}"; out="${2:-$src/build/bench-ffd-seeds}"
 shift $(( $# >= 2 ? 2 : $# )); [ "${1:-}" = "--" ] && shift
 bin="$build/bin"; seeds="${SEEDS:-1 2 3 4 5}"; voxel="${VOXEL:-2.0}"; noise="${NOISE:-10}"
-threads="${THREADS:-2}"; tag="${TAG:-run}"
+threads="${THREADS:-2}"; tag="${TAG:-run}"; offset="${OFFSET:-0}"
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 mkdir -p "$out/pairs" "$out/$tag"
 
-echo "reg-ffd options: ${*:-(defaults)}; voxel ${voxel} x ${voxel} x 2.5 mm, noise ${noise}"
+echo "reg-ffd options: ${*:-(defaults)}; voxel ${voxel} x ${voxel} x 2.5 mm, noise ${noise}, moving grid offset ${offset} voxel"
 echo "| seed | mono mm | multi mm | multi / mono | min det J mono / multi | CPU mono / multi s |"
 echo "| --- | --- | --- | --- | --- | --- |"
 rows="$out/$tag/rows.txt"; : > "$rows"
 for seed in $seeds; do
   declare -A rmse=() jmin=() cpu=()
   for pair in mono multi; do
-    d="$out/pairs/v${voxel}_n${noise}_s${seed}_${pair}"
+    d="$out/pairs/v${voxel}_n${noise}_s${seed}_${pair}$([ "$offset" = 0 ] || echo "_off${offset}")"
     if [ ! -f "$d/u_true.nii.gz" ]; then
       mkdir -p "$d"
       "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --seed "$seed" --noise "$noise" \
-        $([ $pair = multi ] && echo --multimodal) > /dev/null
+        $([ $pair = multi ] && echo --multimodal) $([ "$offset" = 0 ] || echo --moving-offset "$offset") > /dev/null
     fi
     u="$out/$tag/u_s${seed}_${pair}.nii.gz"
     t="$out/$tag/time_s${seed}_${pair}.txt"
