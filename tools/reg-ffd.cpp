@@ -66,13 +66,14 @@ int main(int argc, char** argv) {
                       "interpolated there; 0: voxel centres)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 0.5));
-  std::string overlap = "drop";
+  std::string overlap = "auto";
   tool.app.add_option("--overlap", overlap,
-                      "Samples that leave the moving image: drop (left out while outside) or fixed-domain (each level's "
+                      "Samples that leave the moving image: drop (left out while outside), fixed-domain (each level's "
                       "samples fixed at its start: those mapping --overlap-margin voxels inside the moving image; the "
-                      "moving image extended by its border value, so none is dropped)")
+                      "moving image extended by its border value, so none is dropped), or auto (drop when both images "
+                      "lie on one grid, fixed-domain otherwise)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"drop", "fixed-domain"}));
+      ->check(CLI::IsMember({"auto", "drop", "fixed-domain"}));
   tool.app.add_option("--overlap-margin", p.overlap_margin,
                       "fixed-domain: margin in voxels of the level's moving image")
       ->capture_default_str()
@@ -92,7 +93,9 @@ int main(int argc, char** argv) {
     const reg::ImageF moving = reg::read_image(moving_path);
     similarity.apply(p);
     p.correct_folding = !no_folding;
-    p.overlap = overlap == "fixed-domain" ? reg::FfdOverlap::FixedDomain : reg::FfdOverlap::Drop;
+    p.overlap = overlap == "fixed-domain" ? reg::FfdOverlap::FixedDomain
+                : overlap == "drop"       ? reg::FfdOverlap::Drop
+                                          : reg::FfdOverlap::Auto;
     p.normalise_metric = normalise == "on" ? reg::MetricNormalisation::On : reg::MetricNormalisation::Off;
     p.optimiser = optimiser == "lbfgs" ? reg::FfdOptimiser::LBFGS : reg::FfdOptimiser::CG;
     reg::FfdRegistration ffd(p);

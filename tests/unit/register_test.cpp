@@ -579,10 +579,18 @@ TEST(FfdRegistration, FixedDomainOverlapKeepsAnOffsetGridIdentityPairAtIdentity)
   p.levels = 2;
   p.max_iterations = 30;
   p.bending = 0.3;
+  p.overlap = FfdOverlap::Drop;
   const auto drop = FfdRegistration(p).run(fixed, moving, null_progress());
   p.overlap = FfdOverlap::FixedDomain;
   const auto [a, b] = run_on_one_and_three_threads(p, fixed, moving);
   ASSERT_TRUE(identical_coefficients(a, b));
+  // The default (Auto) on grids that differ: fixed-domain, bit for bit.
+  p.overlap = FfdOverlap::Auto;
+  const auto autod = FfdRegistration(p).run(fixed, moving, null_progress());
+  EXPECT_TRUE(identical_coefficients(autod, a));
+  EXPECT_EQ(autod.report.details["overlap"].get<std::string>(), "auto");
+  EXPECT_EQ(autod.report.details["overlap_applied"].get<std::string>(), "fixed-domain");
+  p.overlap = FfdOverlap::FixedDomain;
   const double e_drop = field_rmse(drop.transform, gf, 0, 0), e_fixed = field_rmse(a.transform, gf, 0, 0);
   std::printf("offset-grid identity pair, field RMS: drop %.4f mm, fixed-domain %.4f mm\n", e_drop, e_fixed);
   EXPECT_EQ(a.report.details["overlap"].get<std::string>(), "fixed-domain");
@@ -603,6 +611,37 @@ TEST(FfdRegistration, FixedDomainOverlapKeepsAnOffsetGridIdentityPairAtIdentity)
   p.overlap = FfdOverlap::FixedDomain;
   p.overlap_margin = -1;
   EXPECT_THROW(FfdRegistration(p).run(fixed, moving, null_progress()), Error);
+}
+
+// The default overlap rule (Auto): drop on congruent grids (the border samples of both images are
+// the same voxels), fixed-domain otherwise (FixedDomainOverlap... above: an offset pair). Here: the
+// resolver at the congruence tolerance, and a same-grid pair (texture shifted by 1.5 mm) whose
+// Auto run is the Drop run bit for bit.
+TEST(FfdRegistration, AutoOverlapDropsOnOneGridAndFixesTheDomainOnAnother) {
+  const Geometry gf = cube(24, {2, 2, 2});
+  Geometry near = gf, off = gf, finer = gf;
+  near.origin += Eigen::Vector3d(1e-4, 0, 0);  // within Geometry::congruent's 1e-3 mm
+  off.origin += Eigen::Vector3d(0, 0.5, 0);
+  finer.spacing = Eigen::Vector3d(2, 2, 2.01);
+  EXPECT_EQ(ffd_resolve_overlap(FfdOverlap::Auto, gf, gf), FfdOverlap::Drop);
+  EXPECT_EQ(ffd_resolve_overlap(FfdOverlap::Auto, gf, near), FfdOverlap::Drop);
+  EXPECT_EQ(ffd_resolve_overlap(FfdOverlap::Auto, gf, off), FfdOverlap::FixedDomain);
+  EXPECT_EQ(ffd_resolve_overlap(FfdOverlap::Auto, gf, finer), FfdOverlap::FixedDomain);
+  EXPECT_EQ(ffd_resolve_overlap(FfdOverlap::Drop, gf, off), FfdOverlap::Drop);
+  EXPECT_EQ(ffd_resolve_overlap(FfdOverlap::FixedDomain, gf, gf), FfdOverlap::FixedDomain);
+  const Texture tex(24, 5);
+  const ImageF fixed = make_image(gf, [&](const Eigen::Vector3d& x) { return 100 * tex(x); });
+  const ImageF moving = make_image(gf, [&](const Eigen::Vector3d& x) { return 100 * tex(x - Eigen::Vector3d(1.5, 0, 0)); });
+  FfdParams p;
+  p.spacing_mm = 12;
+  p.levels = 2;
+  p.max_iterations = 20;
+  const auto autod = FfdRegistration(p).run(fixed, moving, null_progress());
+  p.overlap = FfdOverlap::Drop;
+  const auto drop = FfdRegistration(p).run(fixed, moving, null_progress());
+  EXPECT_TRUE(identical_coefficients(autod, drop));
+  EXPECT_EQ(autod.report.details["overlap_applied"].get<std::string>(), "drop");
+  EXPECT_GT(field_rmse(autod.transform, gf, 0, 0), 0.5);  // it did register (the 1.5 mm shift)
 }
 
 // L-BFGS (detail::minimise_lbfgs) on analytic problems, in the FFD's units: blocks of 3

@@ -432,6 +432,20 @@ void restrict_to_overlap(Level& L, const std::vector<Eigen::Vector3d>& c, const 
 
 }  // namespace
 
+const char* ffd_overlap_name(FfdOverlap o) {
+  switch (o) {
+    case FfdOverlap::Drop: return "drop";
+    case FfdOverlap::FixedDomain: return "fixed-domain";
+    case FfdOverlap::Auto: return "auto";
+  }
+  return "?";
+}
+
+FfdOverlap ffd_resolve_overlap(FfdOverlap o, const Geometry& fixed, const Geometry& moving) {
+  if (o != FfdOverlap::Auto) return o;
+  return fixed.congruent(moving) ? FfdOverlap::Drop : FfdOverlap::FixedDomain;
+}
+
 bool ffd_normalises_metric(const FfdParams& p) { return p.normalise_metric == MetricNormalisation::On; }
 
 const char* ffd_optimiser_name(FfdOptimiser o) { return o == FfdOptimiser::LBFGS ? "lbfgs" : "cg"; }
@@ -510,6 +524,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   auto img = [&](int l) { return static_cast<std::size_t>(std::max(0, l - shared)); };
   const detail::Metric& metric = pair.metric;
   const bool nmi = p.metric == SimilarityMetric::NMI;
+  const FfdOverlap overlap = ffd_resolve_overlap(p.overlap, fixed_in.geometry, moving_in.geometry);
 
   const double coarse_spacing = p.spacing_mm * std::pow(2.0, levels - 1);
   BSplineTransform transform(BSplineTransform::lattice_covering(fixed_in.geometry, coarse_spacing), initial_);
@@ -567,7 +582,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     std::vector<double> x;
     to_vector(transform.coefficients(), x);
     const std::size_t ns_all = ns;
-    if (p.overlap == FfdOverlap::FixedDomain)  // margin: voxels of the level's moving image
+    if (overlap == FfdOverlap::FixedDomain)  // margin: voxels of the level's moving image
       restrict_to_overlap(L, transform.coefficients(), Eigen::Vector3d::Constant(p.overlap_margin));
     const std::size_t ns_level = L.samples.voxel.size();
     if (l == 0 && normalise) {
@@ -670,7 +685,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"pyramid_levels", levels},
                  {"image_levels", pair.levels},
                  {"sample_jitter", p.sample_jitter},
-                 {"overlap", p.overlap == FfdOverlap::FixedDomain ? "fixed-domain" : "drop"},
+                 {"overlap", ffd_overlap_name(p.overlap)},
+                 {"overlap_applied", ffd_overlap_name(overlap)},
                  {"overlap_margin", p.overlap_margin},
                  {"bins", p.bins},
                  {"interpolation", interpolation_name(p.interpolation)},

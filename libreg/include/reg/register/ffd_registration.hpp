@@ -47,7 +47,15 @@ const char* ffd_optimiser_name(FfdOptimiser o);
 // T(x) lies at least `overlap_margin` moving voxels inside the moving image — and no sample is
 // dropped during the level: outside the image the moving image is extended by its border value
 // (clamped, zero gradient across the border), so the objective is continuous.
-enum class FfdOverlap { Drop, FixedDomain };
+// Auto (the default, session 6): Drop when the two images lie on congruent grids
+// (Geometry::congruent: same size, voxel centres within 1e-3 mm), FixedDomain otherwise. On one
+// grid the border rows of both images (and of both pyramids) are the same voxels and carry
+// consistent information, and Drop is the better of the two; on different grids — two scans —
+// the border samples are inconsistent and Drop lets the optimiser trade the interior for them.
+enum class FfdOverlap { Drop, FixedDomain, Auto };
+const char* ffd_overlap_name(FfdOverlap o);
+// The rule Auto resolves to for this pair (Drop or FixedDomain; other values are returned as given).
+FfdOverlap ffd_resolve_overlap(FfdOverlap o, const Geometry& fixed, const Geometry& moving);
 
 struct FfdParams {
   SimilarityMetric metric = SimilarityMetric::NMI;
@@ -116,8 +124,9 @@ struct FfdParams {
   // 0.60-0.88 to 0.22-0.28 mm and the multi-modal one from 0.46-0.52 to 0.40-0.48 mm (seeds 1-5),
   // and a noise-free identity pair's spurious field from 0.42 to 0.06 mm; on the same-grid pairs
   // (the grids coincide, the border samples are consistent) it costs: multi-modal worst 0.321 ->
-  // 0.438 mm. Off (drop) by default; use it for pairs on different grids.
-  FfdOverlap overlap = FfdOverlap::Drop;
+  // 0.438 mm. Hence the default Auto: drop on congruent grids, fixed-domain on different ones
+  // (session 6: same-grid results unchanged bit for bit).
+  FfdOverlap overlap = FfdOverlap::Auto;
   double overlap_margin = 3;
   // Session 5: the optimiser (CG default; see FfdOptimiser) and L-BFGS's number of correction pairs.
   FfdOptimiser optimiser = FfdOptimiser::CG;
