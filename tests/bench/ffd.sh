@@ -10,10 +10,15 @@
 # in a second contrast applied per partial-volume sub-sample). Secondary rows mono-resample /
 # multi-resample: the session-3 pair (--render resample: fixed = the noisy prone image resampled
 # by cubic B-spline, an inverse crime; multi = the remap of the rendered noisy image), regfem only.
+# Rows mono-offset / multi-offset: the same pairs with the moving image rendered on a grid shifted
+# by OFFSET voxels along every axis (two scans never share a grid; the same-grid pairs reward the
+# coincidence, docs/register.md session 5); regfem at its default (--overlap auto: fixed-domain
+# there), regfem-drop (--overlap drop, the default before session 6) and elastix (PEER_REPEATS runs).
 # Then a speed-accuracy sweep of reg-ffd (spacing x levels x iterations x bins, both pairs).
 #
 #   tests/bench/ffd.sh [BUILD_DIR] [OUT_DIR]
-#   env: REPEATS (3), PEER_REPEATS (1), THREADS (2), SWEEP (1 | quick | 0), SWEEP_ONLY (0), VOXEL (1.368)
+#   env: REPEATS (3), PEER_REPEATS (1), THREADS (2), SWEEP (1 | quick | 0), SWEEP_ONLY (0), VOXEL (1.368),
+#        OFFSET (0.5 voxel; 0: no offset rows)
 #
 # The machine is shared and noisy: quote medians, compare only runs of the same session.
 set -euo pipefail
@@ -111,23 +116,28 @@ table="$out/ffd-bench.md"
   echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 } > "$table"
 
-for pair in mono multi mono-resample multi-resample; do
+offset="${OFFSET:-0.5}"
+pairs="mono multi"; [ "$offset" != 0 ] && pairs="$pairs mono-offset multi-offset"
+for pair in $pairs mono-resample multi-resample; do
   [ "${SWEEP_ONLY:-0}" = 1 ] && break
-  d="$out/$pair"; mkdir -p "$d"
+  d="$out/$pair"; [ "${pair%-offset}" != "$pair" ] && d="$out/$pair$offset"; mkdir -p "$d"
   render=analytic; case $pair in *-resample) render=resample ;; esac
-  [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --render $render $(case $pair in multi*) echo --multimodal ;; esac)
+  [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --render $render $(case $pair in multi*) echo --multimodal ;; esac) \
+    $(case $pair in *-offset) echo --moving-offset "$offset" ;; esac)
   tools="regfem regfem-linear elastix elastix-nmi plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
-  case $pair in *-resample) tools="regfem" ;; esac
+  case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-drop elastix" ;; esac
   for tool in $tools; do
     : > "$d/$tool.times"; : > "$d/$tool.cpu"
-    n=$repeats; case $tool in elastix-nmi|plastimatch*) n=$peer_repeats ;; esac
+    n=$repeats; case $tool in elastix-nmi|plastimatch*|regfem-drop) n=$peer_repeats ;; esac
+    case $pair/$tool in *-offset/elastix) n=$peer_repeats ;; esac
     for r in $(seq "$n"); do
       t0=$(now); cpu; c0=$CPU
       case $tool in
-        regfem|regfem-linear)
+        regfem|regfem-linear|regfem-drop)
           interp=cubic; [ $tool = regfem-linear ] && interp=linear
+          overlap=auto; [ $tool = regfem-drop ] && overlap=drop
           "$bin/reg-ffd" --quiet --threads "$threads" --fixed "$d/fixed.nii.gz" --moving "$d/moving.nii.gz" \
-            --interpolation $interp --output-field "$d/${tool}_u.nii.gz" --report "$d/$tool.json" ;;
+            --interpolation $interp --overlap $overlap --output-field "$d/${tool}_u.nii.gz" --report "$d/$tool.json" ;;
         elastix|elastix-nmi)
           par="$out/elastix_bspline.txt"; [ $tool = elastix-nmi ] && par="$out/elastix_bspline_nmi.txt"
           rm -rf "$d/$tool"; mkdir -p "$d/$tool"
@@ -157,7 +167,7 @@ echo "load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$table"
 # The issue's figures: multi / mono RMSE, and elastix / regfem time (medians).
 if [ "${SWEEP_ONLY:-0}" != 1 ]; then
   col() { awk -F'|' -v p="$1" -v t="$2" -v c="$3" '{gsub(/ /,"",$2); gsub(/ /,"",$3)} $2==p && $3==t {gsub(/ /,"",$c); print $c}' "$table"; }
-  for p in mono multi; do
+  for p in $pairs; do
     echo "$p: CPU elastix/regfem $(echo "$(col $p elastix 6) / $(col $p regfem 6)" | bc -l | cut -c1-4)x," \
       "wall $(echo "$(col $p elastix 5) / $(col $p regfem 5)" | bc -l | cut -c1-4)x," \
       "RMSE regfem/elastix $(echo "$(col $p regfem 7) / $(col $p elastix 7)" | bc -l | cut -c1-4)x" >> "$table"
