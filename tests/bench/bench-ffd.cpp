@@ -3,6 +3,7 @@
 //
 //   bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N] [--noise SIGMA]
 //                         [--render analytic|resample] [--remap NAME] [--no-partial-volume] [--moving-offset F]
+//                         [--skin-intensity V]
 //       writes DIR/fixed.nii.gz (the phantom under a known prone→supine-like warp),
 //       DIR/moving.nii.gz (the prone phantom; with --multimodal in a second, non-monotonic
 //       contrast g(v) = (v − 450)²/200 of the T2-like signal v),
@@ -18,6 +19,8 @@
 //       --no-partial-volume: one sub-sample per voxel (no tissue mixtures) in both images;
 //       --moving-offset F: the moving image rendered on the grid shifted by F voxels along every
 //       axis (the pair no longer shares a grid; u_true, in world mm, is unchanged);
+//       --skin-intensity V: the skin's T2-like signal (default 550, which equals a half fat / half
+//       gland mixture; diagnostics of the multi-modal ambiguity, docs/register.md session 6);
 //       DIR/u_true.nii.gz (F(x) = M(x + u_true(x)), mm RAS+), DIR/breast.nii.gz (the
 //       evaluation mask: breast tissue of the fixed image) and DIR/body.nii.gz.
 //   bench-ffd evaluate DIR FIELD [--lps]
@@ -56,8 +59,10 @@ std::function<double(double)> remap_named(const std::string& name) {
 }
 
 int prepare(const std::string& dir, double voxel, double amplitude, bool multimodal, int seed, double noise,
-            reg::WarpRender render, const std::string& remap_name, bool partial_volume, double moving_offset) {
+            reg::WarpRender render, const std::string& remap_name, bool partial_volume, double moving_offset,
+            double skin_intensity) {
   reg::BreastPhantomParams pp;
+  if (skin_intensity >= 0) pp.intensities.skin = skin_intensity;
   pp.partial_volume = partial_volume;
   pp.voxel_size_mm = {voxel, voxel, 2.5};
   pp.seed = static_cast<std::uint64_t>(seed);
@@ -136,7 +141,7 @@ int main(int argc, char** argv) {
     if (argc >= 3 && std::string(argv[1]) == "prepare") {
       double voxel = 1.368, amplitude = 10;
       bool multimodal = false, partial_volume = true;
-      double moving_offset = 0;
+      double moving_offset = 0, skin_intensity = -1;
       std::string remap_name = "quadratic";
       int seed = 1;
       reg::WarpRender render = reg::WarpRender::Analytic;
@@ -155,15 +160,17 @@ int main(int argc, char** argv) {
         }
         else if (a == "--no-partial-volume") partial_volume = false;
         else if (a == "--moving-offset" && i + 1 < argc) moving_offset = std::atof(argv[++i]);
+        else if (a == "--skin-intensity" && i + 1 < argc) skin_intensity = std::atof(argv[++i]);
         else reg::fail("unknown option " + a);
       }
-      return prepare(argv[2], voxel, amplitude, multimodal, seed, noise, render, remap_name, partial_volume, moving_offset);
+      return prepare(argv[2], voxel, amplitude, multimodal, seed, noise, render, remap_name, partial_volume, moving_offset,
+                     skin_intensity);
     }
     if (argc >= 4 && std::string(argv[1]) == "evaluate")
       return evaluate(argv[2], argv[3], argc > 4 && std::string(argv[4]) == "--lps");
     std::fprintf(stderr, "usage: bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N] [--noise SIGMA]\n"
                          "                         [--render analytic|resample] [--remap quadratic|invert|quadratic-body|identity|quadratic-lung-dark]\n"
-                         "                         [--no-partial-volume] [--moving-offset FRACTION]\n"
+                         "                         [--no-partial-volume] [--moving-offset FRACTION] [--skin-intensity V]\n"
                          "       bench-ffd evaluate DIR FIELD [--lps]\n");
     return 2;
   } catch (const std::exception& e) {
