@@ -4,6 +4,7 @@
 // run() to parse them into the registration's parameters (AffineParams, FfdParams).
 #include <CLI/CLI.hpp>
 #include <string>
+#include <vector>
 
 #include "reg/register/similarity_metric.hpp"
 
@@ -11,6 +12,7 @@ namespace regtool {
 
 struct SimilarityOptions {
   std::string metric = "nmi", interpolation = "cubic";
+  std::vector<double> clip;
 
   template <class Params>
   void add(CLI::App& app, Params& p) {
@@ -20,11 +22,19 @@ struct SimilarityOptions {
         ->capture_default_str()
         ->check(CLI::IsMember({"cubic", "linear"}));
     app.add_option("--bins", p.bins, "NMI histogram bins")->capture_default_str()->check(CLI::Range(8, 1024));
+    app.add_option("--clip-percentiles", clip,
+                   "Intensity range of each image: its LOW and HIGH percentiles (values outside are clipped; "
+                   "default 1 99; 0 100: no clipping)")
+        ->expected(2);
   }
   template <class Params>
   void apply(Params& p) const {
     p.metric = reg::parse_similarity_metric(metric);
     p.interpolation = reg::parse_moving_interpolation(interpolation);
+    if (clip.size() == 2) {
+      p.clip_low_percentile = clip[0];
+      p.clip_high_percentile = clip[1];
+    }
   }
 };
 

@@ -48,14 +48,18 @@ double remap(double v) { return (v - 450.0) * (v - 450.0) / 200.0; }  // non-mon
 // quadratic g; "invert" 1000 − v (monotone, bright background like g); "quadratic-body" g inside
 // the body, the background (signal 0) kept at 0; "identity" v itself (the mono-modal contrast
 // with the multimodal noise stream); "quadratic-lung-dark" g, the lung (signal ≤ 30) as the
-// background (g(0) = 1012).
+// background (g(0) = 1012); "quadratic-skin-step" below.
 std::function<double(double)> remap_named(const std::string& name) {
   if (name == "quadratic") return remap;
   if (name == "invert") return [](double v) { return 1000.0 - v; };
   if (name == "quadratic-body") return [](double v) { return v <= 0 ? 0.0 : remap(v); };
   if (name == "identity") return [](double v) { return v; };
+  // g, but the skin (signal 550) at 800, between the background (1012) and fat (612): the skin is a
+  // step in both contrasts instead of a dark line between two bright regions (session 6).
+  if (name == "quadratic-skin-step") return [](double v) { return std::abs(v - 550.0) < 1 ? 800.0 : remap(v); };
   if (name == "quadratic-lung-dark") return [](double v) { return v <= 30 ? remap(0) : remap(v); };
-  reg::fail("--remap: unknown contrast '" + name + "' (quadratic, invert, quadratic-body, identity, quadratic-lung-dark)");
+  reg::fail("--remap: unknown contrast '" + name +
+            "' (quadratic, invert, quadratic-body, identity, quadratic-lung-dark, quadratic-skin-step)");
 }
 
 int prepare(const std::string& dir, double voxel, double amplitude, bool multimodal, int seed, double noise,

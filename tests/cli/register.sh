@@ -64,5 +64,10 @@ expect_fail "constant" "$bin/reg-ffd" --quiet --fixed constant.nii.gz --moving m
 expect_fail "empty" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --fixed-mask empty_mask.nii.gz --output-field bad.nii.gz
 expect_fail "do not overlap" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving far.nii.gz --output-field bad.nii.gz
 expect_fail "do not overlap" "$bin/reg-affine" --quiet --fixed fixed.nii.gz --moving far.nii.gz --output-transform bad.tfm
+expect_fail "clip percentiles" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --clip-percentiles 60 40 --output-field bad.nii.gz
+# --clip-percentiles reaches the registration (the report) and --overlap auto resolves to drop on one grid.
+"$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --output-field U2.nii.gz --spacing 10 --levels 1 \
+  --max-iterations 2 --clip-percentiles 0 100 --report ffd2.json
+"$PY" -c "import json; d = json.load(open('ffd2.json'))['registration']['details']; assert d['clip_percentiles'] == [0, 100], d['clip_percentiles']; assert d['overlap'] == 'auto' and d['overlap_applied'] == 'drop', d"
 [ ! -e bad.nii.gz ] && [ ! -e bad.tfm ] || { echo "partial output left behind"; exit 1; }
 echo ok
