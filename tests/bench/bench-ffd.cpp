@@ -21,6 +21,7 @@
 //       axis (the pair no longer shares a grid; u_true, in world mm, is unchanged);
 //       --skin-intensity V: the skin's T2-like signal (default 550, which equals a half fat / half
 //       gland mixture; diagnostics of the multi-modal ambiguity, docs/register.md session 6);
+//       --pv-step MM: partial-volume sub-sample spacing of both renders (default: the phantom's, 1 mm);
 //       DIR/u_true.nii.gz (F(x) = M(x + u_true(x)), mm RAS+), DIR/breast.nii.gz (the
 //       evaluation mask: breast tissue of the fixed image) and DIR/body.nii.gz.
 //   bench-ffd evaluate DIR FIELD [--lps]
@@ -64,8 +65,9 @@ std::function<double(double)> remap_named(const std::string& name) {
 
 int prepare(const std::string& dir, double voxel, double amplitude, bool multimodal, int seed, double noise,
             reg::WarpRender render, const std::string& remap_name, bool partial_volume, double moving_offset,
-            double skin_intensity) {
+            double skin_intensity, double pv_step) {
   reg::BreastPhantomParams pp;
+  if (pv_step > 0) pp.partial_volume_step_mm = pv_step;
   if (skin_intensity >= 0) pp.intensities.skin = skin_intensity;
   pp.partial_volume = partial_volume;
   pp.voxel_size_mm = {voxel, voxel, 2.5};
@@ -145,7 +147,7 @@ int main(int argc, char** argv) {
     if (argc >= 3 && std::string(argv[1]) == "prepare") {
       double voxel = 1.368, amplitude = 10;
       bool multimodal = false, partial_volume = true;
-      double moving_offset = 0, skin_intensity = -1;
+      double moving_offset = 0, skin_intensity = -1, pv_step = 0;
       std::string remap_name = "quadratic";
       int seed = 1;
       reg::WarpRender render = reg::WarpRender::Analytic;
@@ -165,16 +167,17 @@ int main(int argc, char** argv) {
         else if (a == "--no-partial-volume") partial_volume = false;
         else if (a == "--moving-offset" && i + 1 < argc) moving_offset = std::atof(argv[++i]);
         else if (a == "--skin-intensity" && i + 1 < argc) skin_intensity = std::atof(argv[++i]);
+        else if (a == "--pv-step" && i + 1 < argc) pv_step = std::atof(argv[++i]);
         else reg::fail("unknown option " + a);
       }
       return prepare(argv[2], voxel, amplitude, multimodal, seed, noise, render, remap_name, partial_volume, moving_offset,
-                     skin_intensity);
+                     skin_intensity, pv_step);
     }
     if (argc >= 4 && std::string(argv[1]) == "evaluate")
       return evaluate(argv[2], argv[3], argc > 4 && std::string(argv[4]) == "--lps");
     std::fprintf(stderr, "usage: bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N] [--noise SIGMA]\n"
                          "                         [--render analytic|resample] [--remap quadratic|invert|quadratic-body|identity|quadratic-lung-dark]\n"
-                         "                         [--no-partial-volume] [--moving-offset FRACTION] [--skin-intensity V]\n"
+                         "                         [--no-partial-volume] [--moving-offset FRACTION] [--skin-intensity V] [--pv-step MM]\n"
                          "       bench-ffd evaluate DIR FIELD [--lps]\n");
     return 2;
   } catch (const std::exception& e) {

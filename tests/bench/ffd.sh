@@ -18,7 +18,8 @@
 #
 #   tests/bench/ffd.sh [BUILD_DIR] [OUT_DIR]
 #   env: REPEATS (3), PEER_REPEATS (1), THREADS (2), SWEEP (1 | quick | 0), SWEEP_ONLY (0), VOXEL (1.368),
-#        OFFSET (0.5 voxel; 0: no offset rows)
+#        OFFSET (0.5 voxel; 0: no offset rows), PV_STEP (the phantom's partial-volume sub-sample
+#        spacing in mm, bench-ffd prepare --pv-step; empty: the phantom default, 1 mm)
 #
 # The machine is shared and noisy: quote medians, compare only runs of the same session.
 set -euo pipefail
@@ -123,7 +124,7 @@ for pair in $pairs mono-resample multi-resample; do
   d="$out/$pair"; [ "${pair%-offset}" != "$pair" ] && d="$out/$pair$offset"; mkdir -p "$d"
   render=analytic; case $pair in *-resample) render=resample ;; esac
   [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --render $render $(case $pair in multi*) echo --multimodal ;; esac) \
-    $(case $pair in *-offset) echo --moving-offset "$offset" ;; esac)
+    $(case $pair in *-offset) echo --moving-offset "$offset" ;; esac) ${PV_STEP:+--pv-step "$PV_STEP"}
   tools="regfem regfem-linear elastix elastix-nmi plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
   case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-drop elastix" ;; esac
   for tool in $tools; do

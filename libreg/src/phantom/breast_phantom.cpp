@@ -71,6 +71,7 @@ nlohmann::json BreastPhantomParams::to_json() const {
   j["noise_sigma"] = noise_sigma;
   j["bias_amplitude"] = bias_amplitude;
   j["mesh_spacing_mm"] = mesh_spacing_mm;
+  j["partial_volume_step_mm"] = partial_volume_step_mm;
   j["intensities"] = {{"background", intensities.background}, {"fat", intensities.fat},
                       {"fibroglandular", intensities.fibroglandular}, {"skin", intensities.skin},
                       {"pectoral_muscle", intensities.pectoral_muscle}, {"rib", intensities.rib},
@@ -97,6 +98,7 @@ void BreastPhantomParams::validate() const {
   positive(chest_wall_depth_mm, "chest-wall depth");
   positive(texture_scale_mm, "texture scale");
   positive(mesh_spacing_mm, "mesh spacing");
+  positive(partial_volume_step_mm, "partial-volume step");
   non_negative(fold_radius_mm, "fold radius");
   non_negative(medial_extent_mm, "medial extent");
   non_negative(gland_free_layer_mm, "gland-free layer");
@@ -419,7 +421,7 @@ ImageF render_phantom_image(const BreastPhantomModel& model, const Geometry& g, 
   // Partial volume: sub-samples about 1 mm apart along each axis.
   int sub[3] = {1, 1, 1};
   if (p.partial_volume)
-    for (int d = 0; d < 3; ++d) sub[d] = std::max(1, static_cast<int>(std::lround(g.spacing[d] / 1.0)));
+    for (int d = 0; d < 3; ++d) sub[d] = std::max(1, static_cast<int>(std::lround(g.spacing[d] / p.partial_volume_step_mm)));
   std::uint64_t noise_seed = splitmix64(p.seed ^ 0x6E6F697365ull);
   if (options.noise_stream != 0) noise_seed = splitmix64(noise_seed ^ splitmix64(options.noise_stream * 0x9E3779B97F4A7C15ull));
   const Transform* pull = options.pull_back;
