@@ -3,6 +3,7 @@
 #include <omp.h>
 
 #include <cmath>
+#include <set>
 
 #include "reg/core/error.hpp"
 #include "reg/image/interpolate.hpp"
@@ -312,6 +313,41 @@ TEST(BreastPhantom, ExtremesGiveClearErrors) {
   p = small_params();
   p.skin_thickness_mm = 20;
   EXPECT_NE(message(p).find("subcutaneous thickness must exceed"), std::string::npos);
+}
+
+// partial_volume_step_mm: round(voxel / step) sub-samples per axis. A step larger than the voxel is
+// one sub-sample (bit-identical to partial_volume = false); a finer step averages more sub-samples,
+// which changes voxels with a boundary or texture inside them (not the uniform background) and
+// gives more distinct mixture values. The
+// default 1 mm keeps the renders as before. A non-positive step is refused.
+TEST(BreastPhantom, PartialVolumeStepSetsTheSubSamples) {
+  BreastPhantomParams p = regtest::small_phantom_params();   // 1.5 x 1.5 x 2.5 mm voxels
+  p.noise_sigma = 0;
+  Geometry g = phantom_geometry(p);
+  g.origin[2] += (g.size[2] / 2) * g.spacing[2];
+  g.size[2] = 2;   // two slices through the breast: quick
+  auto render = [&](bool pv, double step) {
+    BreastPhantomParams q = p;
+    q.partial_volume = pv;
+    q.partial_volume_step_mm = step;
+    return render_phantom_image(BreastPhantomModel(q), g, PhantomRenderOptions{}, null_progress()).voxels;
+  };
+  const auto point = render(false, 1.0), coarse = render(true, 10.0), standard = render(true, 1.0), fine = render(true, 0.5);
+  EXPECT_EQ(coarse, point);            // one sub-sample per axis
+  EXPECT_NE(standard, point);          // 2 x 2 x 3 sub-samples at 1 mm
+  std::size_t changed = 0;
+  std::set<float> levels_standard(standard.begin(), standard.end()), levels_fine(fine.begin(), fine.end());
+  for (std::size_t i = 0; i < fine.size(); ++i) changed += fine[i] != standard[i];
+  EXPECT_GT(changed, 0u);
+  EXPECT_LT(changed, fine.size() / 2);   // the background (most of the field of view) is unchanged
+  EXPECT_GT(levels_fine.size(), levels_standard.size());
+  p.partial_volume_step_mm = 0;
+  try {
+    BreastPhantomModel m(p);
+    ADD_FAILURE() << "a zero partial-volume step was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("partial-volume step"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Isosurface, SphereIsClosedOrientedAndOnTheSurface) {
