@@ -1,7 +1,8 @@
 #pragma once
 // The similarity options shared by reg-affine and reg-ffd (one definition, the same help text):
-// --metric nmi|ssd|ncc, --interpolation cubic|linear, --bins N. Call apply() inside the tool's
-// run() to parse them into the registration's parameters (AffineParams, FfdParams).
+// --metric nmi|ssd|ncc, --interpolation cubic|linear, --bins N, --clip-percentiles LO HI. Call
+// apply() inside the tool's run() to parse them into the registration's parameters (AffineParams,
+// FfdParams).
 #include <CLI/CLI.hpp>
 #include <string>
 #include <vector>
