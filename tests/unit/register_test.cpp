@@ -423,6 +423,14 @@ std::pair<FfdResult, FfdResult> run_on_one_and_three_threads(const FfdParams& p,
     if (ca[i] != cb[i]) return ::testing::AssertionFailure() << "node " << i << " differs";
   return ::testing::AssertionSuccess();
 }
+
+// The largest control-point difference between two lattices of the same size (mm).
+double largest_coefficient_difference(const FfdResult& a, const FfdResult& b) {
+  double m = 0;
+  for (std::size_t i = 0; i < a.transform.coefficients().size(); ++i)
+    m = std::max(m, (a.transform.coefficients()[i] - b.transform.coefficients()[i]).norm());
+  return m;
+}
 }  // namespace
 
 TEST(FfdRegistration, RecoversASmoothDeformationMonoAndMultiModal) {
@@ -460,12 +468,6 @@ TEST(FfdRegistration, NormalisedDataTermIsIndependentOfTheMetricScale) {
   p.levels = 2;
   p.max_iterations = 20;
   p.bending = 300;
-  auto field_diff = [&](const FfdResult& a, const FfdResult& b) {
-    double m = 0;
-    for (std::size_t i = 0; i < a.transform.coefficients().size(); ++i)
-      m = std::max(m, (a.transform.coefficients()[i] - b.transform.coefficients()[i]).norm());
-    return m;
-  };
   p.normalise_metric = MetricNormalisation::On;
   const auto a = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
   p.metric_weight = 10;
@@ -475,7 +477,7 @@ TEST(FfdRegistration, NormalisedDataTermIsIndependentOfTheMetricScale) {
   const double rms_b = b.report.details["data_gradient_rms"].get<double>();
   EXPECT_NEAR(rms_b / rms_a, 10.0, 1e-9);
   EXPECT_NEAR(a.report.details["data_scale"].get<double>(), b.report.details["data_scale"].get<double>(), 1e-9 * a.report.details["data_scale"].get<double>());
-  EXPECT_LT(field_diff(a, b), 1e-4) << "normalised: mm";
+  EXPECT_LT(largest_coefficient_difference(a, b), 1e-4) << "normalised: mm";
   EXPECT_LT(field_rmse(a.transform, c.g, c.amp, 10), 0.6 * rmse_zero(c.g, c.amp, 10));   // 1.13 of 2.25 mm
   EXPECT_GT(a.report.details["jacobian_min"].get<double>(), 0);
   // Off (the default): the scaling changes the balance, hence the field.
@@ -485,7 +487,7 @@ TEST(FfdRegistration, NormalisedDataTermIsIndependentOfTheMetricScale) {
   EXPECT_FALSE(d.report.details["normalise_metric"].get<bool>());
   p.metric_weight = 10;
   const auto e = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
-  EXPECT_GT(field_diff(d, e), 1e-2) << "unnormalised: mm";
+  EXPECT_GT(largest_coefficient_difference(d, e), 1e-2) << "unnormalised: mm";
   EXPECT_FALSE(ffd_normalises_metric(FfdParams{}));
   FfdParams n;
   n.normalise_metric = MetricNormalisation::On;
@@ -859,10 +861,7 @@ TEST(FfdRegistration, BendingContinuationRunsAStiffStageFirst) {
   EXPECT_EQ(cont.report.iterations, stiff_iterations + final_iterations);
   EXPECT_LT(field_rmse(cont.transform, mono.g, mono.amp, 10), 0.2 * before);
   // The stiff stage changes the path: not the plain run's result.
-  double diff = 0;
-  for (std::size_t i = 0; i < plain.transform.coefficients().size(); ++i)
-    diff = std::max(diff, (plain.transform.coefficients()[i] - cont.transform.coefficients()[i]).norm());
-  EXPECT_GT(diff, 0);
+  EXPECT_GT(largest_coefficient_difference(plain, cont), 0);
   p.bending_continuation = 0.5;
   EXPECT_THROW(FfdRegistration(p).run(mono.fixed, mono.moving, null_progress()), Error);
 }
