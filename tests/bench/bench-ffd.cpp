@@ -32,6 +32,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -65,10 +66,10 @@ std::function<double(double)> remap_named(const std::string& name) {
 
 int prepare(const std::string& dir, double voxel, double amplitude, bool multimodal, int seed, double noise,
             reg::WarpRender render, const std::string& remap_name, bool partial_volume, double moving_offset,
-            double skin_intensity, double pv_step) {
+            std::optional<double> skin_intensity, std::optional<double> pv_step) {
   reg::BreastPhantomParams pp;
-  if (pv_step > 0) pp.partial_volume_step_mm = pv_step;
-  if (skin_intensity >= 0) pp.intensities.skin = skin_intensity;
+  if (pv_step) pp.partial_volume_step_mm = *pv_step;   // a bad step is refused by the phantom's validation
+  if (skin_intensity) pp.intensities.skin = *skin_intensity;
   pp.partial_volume = partial_volume;
   pp.voxel_size_mm = {voxel, voxel, 2.5};
   pp.seed = static_cast<std::uint64_t>(seed);
@@ -147,7 +148,8 @@ int main(int argc, char** argv) {
     if (argc >= 3 && std::string(argv[1]) == "prepare") {
       double voxel = 1.368, amplitude = 10;
       bool multimodal = false, partial_volume = true;
-      double moving_offset = 0, skin_intensity = -1, pv_step = 0;
+      double moving_offset = 0;
+      std::optional<double> skin_intensity, pv_step;
       std::string remap_name = "quadratic";
       int seed = 1;
       reg::WarpRender render = reg::WarpRender::Analytic;
