@@ -21,7 +21,7 @@
 //       axis (the pair no longer shares a grid; u_true, in world mm, is unchanged);
 //       --skin-intensity V: the skin's T2-like signal (default 550, which equals a half fat / half
 //       gland mixture; diagnostics of the multi-modal ambiguity, docs/register.md session 6);
-//       --pv-step MM: partial-volume sub-sample spacing of both renders (default: the phantom's, 1 mm);
+//       --pv-step MM: the largest partial-volume sub-sample spacing of both renders (default: the phantom's, 1 mm; at least 2 sub-samples per axis);
 //       DIR/u_true.nii.gz (F(x) = M(x + u_true(x)), mm RAS+), DIR/breast.nii.gz (the
 //       evaluation mask: breast tissue of the fixed image) and DIR/body.nii.gz.
 //   bench-ffd evaluate DIR FIELD [--lps]

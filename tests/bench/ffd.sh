@@ -19,7 +19,7 @@
 #   tests/bench/ffd.sh [BUILD_DIR] [OUT_DIR]
 #   env: REPEATS (3), PEER_REPEATS (1), THREADS (2), SWEEP (1 | quick | 0), SWEEP_ONLY (0), VOXEL (1.368),
 #        OFFSET (0.5 voxel; 0: no offset rows), PV_STEP (the phantom's partial-volume sub-sample
-#        spacing in mm, bench-ffd prepare --pv-step; empty: the phantom default, 1 mm)
+#        spacing in mm, bench-ffd prepare --pv-step; empty: the phantom default, ≤ 1 mm and ≥ 2 per axis)
 #
 # The machine is shared and noisy: quote medians, compare only runs of the same session.
 set -euo pipefail

@@ -8,7 +8,7 @@
 #   env: SEEDS ("1 2 3 4 5"), VOXEL (2.0, in-plane mm; slices 2.5 mm), NOISE (10), THREADS (2), TAG (run),
 #        OFFSET (0: both images on one grid; F: the moving image on the grid shifted by F voxels along
 #        every axis, as two scans are — same-grid pairs reward the grid coincidence, docs/register.md),
-#        PV_STEP (partial-volume sub-sample spacing of the renders, mm; empty: the phantom's 1 mm)
+#        PV_STEP (partial-volume sub-sample spacing of the renders, mm; empty: the phantom default)
 #
 # One run per seed: read the spread over seeds, not a single row. Prints a markdown table.
 set -euo pipefail

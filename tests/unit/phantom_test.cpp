@@ -315,11 +315,12 @@ TEST(BreastPhantom, ExtremesGiveClearErrors) {
   EXPECT_NE(message(p).find("subcutaneous thickness must exceed"), std::string::npos);
 }
 
-// partial_volume_step_mm: round(voxel / step) sub-samples per axis. A step larger than the voxel is
-// one sub-sample (bit-identical to partial_volume = false); a finer step averages more sub-samples,
-// which changes voxels with a boundary or texture inside them (not the uniform background) and
-// gives more distinct mixture values. The
-// default 1 mm keeps the renders as before. A non-positive step is refused.
+// partial_volume_step_mm: ceil(voxel / step) sub-samples per axis, at least 2. A step larger than
+// the voxel still averages 2 per axis (never point sampling, which partial_volume = false gives);
+// a whole or half-millimetre voxel renders as with the session-6 rule round(voxel / 1 mm), which
+// the golden test covers; a finer step averages more sub-samples, which changes voxels with a
+// boundary or texture inside them (not the uniform background) and gives more distinct mixture
+// values. A non-positive step is refused.
 TEST(BreastPhantom, PartialVolumeStepSetsTheSubSamples) {
   BreastPhantomParams p = regtest::small_phantom_params();   // 1.5 x 1.5 x 2.5 mm voxels
   p.noise_sigma = 0;
@@ -333,8 +334,10 @@ TEST(BreastPhantom, PartialVolumeStepSetsTheSubSamples) {
     return render_phantom_image(BreastPhantomModel(q), g, PhantomRenderOptions{}, null_progress()).voxels;
   };
   const auto point = render(false, 1.0), coarse = render(true, 10.0), standard = render(true, 1.0), fine = render(true, 0.5);
-  EXPECT_EQ(coarse, point);            // one sub-sample per axis
-  EXPECT_NE(standard, point);          // 2 x 2 x 3 sub-samples at 1 mm
+  const auto two_by_two_by_three = render(true, 0.9);   // ceil(1.5 / 0.9) = 2, ceil(2.5 / 0.9) = 3
+  EXPECT_NE(coarse, point);                 // 2 x 2 x 2 sub-samples, not point sampling
+  EXPECT_NE(coarse, standard);
+  EXPECT_EQ(standard, two_by_two_by_three);  // 1 mm: 2 x 2 x 3 sub-samples
   std::size_t changed = 0;
   std::set<float> levels_standard(standard.begin(), standard.end()), levels_fine(fine.begin(), fine.end());
   for (std::size_t i = 0; i < fine.size(); ++i) changed += fine[i] != standard[i];

@@ -418,10 +418,12 @@ ImageF render_phantom_image(const BreastPhantomModel& model, const Geometry& g, 
                             Progress& progress) {
   const BreastPhantomParams& p = model.params();
   ImageF image(g, 0.f);
-  // Partial volume: sub-samples about 1 mm apart along each axis.
+  // Partial volume: sub-samples at most partial_volume_step_mm apart, at least 2 per axis (the
+  // 1e-9 keeps a whole ratio such as 2 mm / 1 mm at 2).
   int sub[3] = {1, 1, 1};
   if (p.partial_volume)
-    for (int d = 0; d < 3; ++d) sub[d] = std::max(1, static_cast<int>(std::lround(g.spacing[d] / p.partial_volume_step_mm)));
+    for (int d = 0; d < 3; ++d)
+      sub[d] = std::max(2, static_cast<int>(std::ceil(g.spacing[d] / p.partial_volume_step_mm - 1e-9)));
   std::uint64_t noise_seed = splitmix64(p.seed ^ 0x6E6F697365ull);
   if (options.noise_stream != 0) noise_seed = splitmix64(noise_seed ^ splitmix64(options.noise_stream * 0x9E3779B97F4A7C15ull));
   const Transform* pull = options.pull_back;

@@ -98,15 +98,17 @@ struct BreastPhantomParams {
   // Image.
   Eigen::Vector3d voxel_size_mm{0.684, 0.684, 2.5};
   double margin_mm = 15;                     // field of view around the breast
-  bool partial_volume = true;                // average sub-samples ~partial_volume_step_mm apart inside a voxel
+  bool partial_volume = true;                // average sub-samples ≤ partial_volume_step_mm apart inside a voxel
   double noise_sigma = 10;                   // Rician noise (intensity units); 0: none
   double bias_amplitude = 0;                 // peak relative amplitude of a smooth bias field; 0: none
   PhantomIntensities intensities;
   // Meshes.
   double mesh_spacing_mm = 1.0;              // grid spacing of the skin isosurface and chest-wall mesh
-  // Partial volume: round(voxel size / step) sub-samples per axis (at least 1). With the default
-  // 1 mm a 1.368 mm (or 0.684 mm) voxel gets ONE sub-sample in-plane, i.e. point sampling: two
-  // renders on grids half a voxel apart then differ at every edge (session 6, docs/register.md).
+  // Partial volume: per axis, ceil(voxel size / step) sub-samples, and at least 2, so that the
+  // sub-samples are at most `step` apart and no voxel is point-sampled (a point-sampled render
+  // puts every edge on the voxel grid: two renders on grids half a voxel apart then differ at
+  // every edge; session 7, docs/register.md). 1 mm: 2 x 2 x 3 at 0.684 x 0.684 x 2.5 mm and at
+  // 1.368 or 2 mm in-plane; voxel sizes that are whole or half millimetres render as before.
   double partial_volume_step_mm = 1.0;
 
   nlohmann::json to_json() const;
