@@ -38,7 +38,9 @@ int main(int argc, char** argv) {
   tool.app.add_option("--fixed-mask", mask_path, "Only fixed voxels inside this mask drive the registration");
   regtool::SimilarityOptions similarity;
   similarity.add(tool.app, p);
-  tool.app.add_option("--spacing", p.spacing_mm, "Final control-point spacing (mm)")->capture_default_str()->check(CLI::PositiveNumber);
+  tool.app.add_option("--spacing", p.spacing_mm,
+                       "Final control-point spacing (mm; default: 5 of the fixed image's finest voxels, at most 10 mm)")
+      ->check(CLI::PositiveNumber);
   tool.app.add_option("--levels", p.levels, "Pyramid/lattice levels")->capture_default_str()->check(CLI::Range(1, 8));
   tool.app.add_option("--bending", p.bending, "Bending-energy weight in mm² (default: by metric, nmi 300, ncc 10, ssd 3; normalised: 450)")
       ->check(CLI::NonNegativeNumber);

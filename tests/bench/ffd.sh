@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # FFD benchmark: regfem reg-ffd vs elastix (B-spline, 3 resolutions; Mattes MI as in its model
-# zoo, and its NormalizedMutualInformation metric) and plastimatch (B-spline, MI; and MSE on the
+# zoo, its NormalizedMutualInformation metric, and elastix-5vox: Mattes with reg-ffd's automatic final
+# spacing, 5 voxels, where that is under the zoo's 10 mm) and plastimatch (B-spline, MI; and MSE on the
 # mono-modal pair as a check of its field convention) on the same digital-phantom pairs with a
 # known field; time (wall clock and CPU = user + sys, whole process incl. I/O) and field RMSE
 # inside the breast, medians over REPEATS runs (PEER_REPEATS for the secondary peer rows).
@@ -78,6 +79,13 @@ PAR
 
 sed -e 's/(Metric "AdvancedMattesMutualInformation")/(Metric "NormalizedMutualInformation")/' \
   "$out/elastix_bspline.txt" > "$out/elastix_bspline_nmi.txt"
+# Like with like: reg-ffd's automatic final spacing is 5 fixed voxels, at most 10 mm (6.84 mm at
+# 1.368 mm voxels); elastix-5vox is the model-zoo run with that final spacing (only where it is
+# under the zoo's 10 mm).
+auto_spacing=$(awk -v v="$voxel" 'BEGIN {s = 5 * v; if (s > 10) s = 10; printf "%g", s}')
+sed -e "s/(FinalGridSpacingInPhysicalUnits 10.0)/(FinalGridSpacingInPhysicalUnits $auto_spacing)/" \
+  "$out/elastix_bspline.txt" > "$out/elastix_bspline_5vox.txt"
+fine_peer=""; awk -v s="$auto_spacing" 'BEGIN {exit !(s < 10)}' && fine_peer=elastix-5vox
 
 # plastimatch: its field (vf_out) holds ITK (LPS) components on the fixed grid, hence
 # `evaluate --lps`. MI with 32 bins, L-BFGS-B, 3 stages 40/20/10 mm at subsampling 4-4-2/2-2-1/1-1-1.
@@ -125,11 +133,11 @@ for pair in $pairs mono-resample multi-resample; do
   render=analytic; case $pair in *-resample) render=resample ;; esac
   [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --render $render $(case $pair in multi*) echo --multimodal ;; esac) \
     $(case $pair in *-offset) echo --moving-offset "$offset" ;; esac) ${PV_STEP:+--pv-step "$PV_STEP"}
-  tools="regfem regfem-linear elastix elastix-nmi plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
-  case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-drop elastix" ;; esac
+  tools="regfem regfem-linear elastix elastix-nmi $fine_peer plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
+  case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-drop elastix $fine_peer" ;; esac
   for tool in $tools; do
     : > "$d/$tool.times"; : > "$d/$tool.cpu"
-    n=$repeats; case $tool in elastix-nmi|plastimatch*|regfem-drop) n=$peer_repeats ;; esac
+    n=$repeats; case $tool in elastix-nmi|elastix-5vox|plastimatch*|regfem-drop) n=$peer_repeats ;; esac
     case $pair/$tool in *-offset/elastix) n=$peer_repeats ;; esac
     for r in $(seq "$n"); do
       t0=$(now); cpu; c0=$CPU
@@ -139,8 +147,9 @@ for pair in $pairs mono-resample multi-resample; do
           overlap=auto; [ $tool = regfem-drop ] && overlap=drop
           "$bin/reg-ffd" --quiet --threads "$threads" --fixed "$d/fixed.nii.gz" --moving "$d/moving.nii.gz" \
             --interpolation $interp --overlap $overlap --output-field "$d/${tool}_u.nii.gz" --report "$d/$tool.json" ;;
-        elastix|elastix-nmi)
+        elastix|elastix-nmi|elastix-5vox)
           par="$out/elastix_bspline.txt"; [ $tool = elastix-nmi ] && par="$out/elastix_bspline_nmi.txt"
+          [ $tool = elastix-5vox ] && par="$out/elastix_bspline_5vox.txt"
           rm -rf "$d/$tool"; mkdir -p "$d/$tool"
           elastix -f "$d/fixed.nii.gz" -m "$d/moving.nii.gz" -p "$par" -out "$d/$tool" \
             -threads "$threads" > "$d/$tool/log.txt" 2>&1
@@ -171,7 +180,8 @@ if [ "${SWEEP_ONLY:-0}" != 1 ]; then
   for p in $pairs; do
     echo "$p: CPU elastix/regfem $(echo "$(col $p elastix 6) / $(col $p regfem 6)" | bc -l | cut -c1-4)x," \
       "wall $(echo "$(col $p elastix 5) / $(col $p regfem 5)" | bc -l | cut -c1-4)x," \
-      "RMSE regfem/elastix $(echo "$(col $p regfem 7) / $(col $p elastix 7)" | bc -l | cut -c1-4)x" >> "$table"
+      "RMSE regfem/elastix $(echo "$(col $p regfem 7) / $(col $p elastix 7)" | bc -l | cut -c1-4)x" \
+      "$([ -n "$fine_peer" ] && echo "(elastix-5vox $(echo "$(col $p regfem 7) / $(col $p elastix-5vox 7)" | bc -l | cut -c1-4)x)")" >> "$table"
   done
   echo "multi / mono RMSE (regfem): $(echo "$(col multi regfem 7) / $(col mono regfem 7)" | bc -l | cut -c1-4)x" \
     "(resampled session-3 pair: $(echo "$(col multi-resample regfem 7) / $(col mono-resample regfem 7)" | bc -l | cut -c1-4)x)" >> "$table"
@@ -180,16 +190,17 @@ cat "$table"
 
 [ "${SWEEP:-1}" = 0 ] && exit 0
 # Speed-accuracy sweep on both pairs (one run each); the default is marked.
-# SWEEP=1: the full grid 5/10/20 mm x 2/3 levels x 50/150 iterations x 32/64 bins (24 rows);
+# SWEEP=1: the full grid auto/5/10/20 mm x 2/3 levels x 50/150 iterations x 32/64 bins (32 rows; auto =
+# reg-ffd's default final spacing, 5 fixed voxels, at most 10 mm);
 # SWEEP=quick: 12 rows around the default, trilinear sampling included (what docs/register.md shows). SWEEP_ONLY=1 skips the
 # peer table (reuses OUT/mono and OUT/multi).
 configs=()
 if [ "${SWEEP:-1}" = quick ]; then
-  configs=("5 3 150 32" "5 3 150 64" "10 2 150 32" "10 2 150 64" "10 3 150 32" "10 3 150 64" "10 3 50 64"
-           "10 3 150 96" "20 3 150 32" "20 3 150 64" "10 3 150 64 linear" "10 3 150 32 linear"
-           "10 3 150 64 cubic 1e-5")
+  configs=("auto 3 150 64" "auto 3 150 96" "auto 2 150 64" "5 3 150 32" "5 3 150 64" "10 2 150 32" "10 2 150 64"
+           "10 3 150 32" "10 3 150 64" "10 3 50 64" "10 3 150 96" "20 3 150 32" "20 3 150 64" "10 3 150 64 linear"
+           "10 3 150 32 linear" "10 3 150 64 cubic 1e-5")
 else
-  for spacing in 5 10 20; do for levels in 2 3; do for its in 50 150; do for bins in 32 64; do
+  for spacing in auto 5 10 20; do for levels in 2 3; do for its in 50 150; do for bins in 32 64; do
     configs+=("$spacing $levels $its $bins")
   done; done; done; done
 fi
@@ -205,14 +216,14 @@ for cfg in "${configs[@]}"; do
     d="$out/$pair"
     t0=$(now); cpu; c0=$CPU
     "$bin/reg-ffd" --quiet --threads "$threads" --fixed "$d/fixed.nii.gz" --moving "$d/moving.nii.gz" \
-      --output-field "$d/sweep_u.nii.gz" --spacing $spacing --levels $levels --max-iterations $its --bins $bins \
+      --output-field "$d/sweep_u.nii.gz" $([ $spacing = auto ] || echo --spacing $spacing) --levels $levels --max-iterations $its --bins $bins \
       --interpolation $interp --finest-tolerance $ftol
     t=$(echo "$(now) - $t0" | bc -l); cpu; c=$(echo "$CPU - $c0" | bc -l)
     read -r rmse mx p95 jmin folded <<< "$("$bin/bench-ffd" evaluate "$d" "$d/sweep_u.nii.gz")"
     row="$row $(printf "| %.1f | %.1f | %.3f " "$t" "$c" "$rmse")"
     [ $pair = mono ] && mono_rmse=$rmse || multi_rmse=$rmse
   done
-  mark=""; [ $spacing = 10 ] && [ $levels = 3 ] && [ $its = 150 ] && [ $bins = 64 ] && [ $interp = cubic ] && [ $ftol = 1e-4 ] && mark=" **(default)**"
+  mark=""; [ $spacing = auto ] && [ $levels = 3 ] && [ $its = 150 ] && [ $bins = 64 ] && [ $interp = cubic ] && [ $ftol = 1e-4 ] && mark=" **(default)**"
   printf "| %s | %s | %s | %s | %s | %s%s %s| %.2f |\n" $spacing $levels $its $bins $interp $ftol "$mark" "$row" "$(echo "$multi_rmse / $mono_rmse" | bc -l)" >> "$sweep"
 done
 echo "load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$sweep"

@@ -891,8 +891,36 @@ TEST(FfdRegistration, ExtremesGiveClearErrors) {
   }
   EXPECT_THROW(AffineRegistration().run(c.fixed, far, null_progress()), Error);
   FfdParams bad = p;
-  bad.spacing_mm = 0;
+  bad.spacing_mm = -1;   // 0 is the automatic spacing
   EXPECT_THROW(FfdRegistration(bad).run(c.fixed, c.moving, null_progress()), Error);
+  bad.spacing_mm = std::nan("");
+  EXPECT_THROW(FfdRegistration(bad).run(c.fixed, c.moving, null_progress()), Error);
+}
+
+// spacing_mm = 0 (the default): 5 of the fixed image's finest voxel axis, at most 10 mm; a given
+// spacing is kept. The report gives the spacing used and the rule.
+TEST(FfdRegistration, AutomaticSpacingIsFiveFinestVoxelsAndAtMostTenMm) {
+  FfdParams p;
+  Geometry g;
+  g.spacing = {0.684, 0.684, 2.5};
+  EXPECT_DOUBLE_EQ(ffd_final_spacing(p, g), 5 * 0.684);
+  g.spacing = {2.5, 1.368, 2.5};
+  EXPECT_DOUBLE_EQ(ffd_final_spacing(p, g), 5 * 1.368);
+  g.spacing = {2, 2, 2.5};
+  EXPECT_DOUBLE_EQ(ffd_final_spacing(p, g), 10);
+  g.spacing = {4, 4, 6};
+  EXPECT_DOUBLE_EQ(ffd_final_spacing(p, g), 10);
+  p.spacing_mm = 7;
+  EXPECT_DOUBLE_EQ(ffd_final_spacing(p, g), 7);
+
+  FfdCase c(24, {1.5, 1.5, 3}, false);
+  FfdParams q;
+  q.levels = 1;
+  q.max_iterations = 2;
+  const auto r = FfdRegistration(q).run(c.fixed, c.moving, null_progress());
+  EXPECT_DOUBLE_EQ(r.report.details["spacing_mm"].get<double>(), 7.5);
+  EXPECT_NE(r.report.details["spacing_rule"].get<std::string>().find("automatic"), std::string::npos);
+  EXPECT_DOUBLE_EQ(r.report.details["levels"][0]["control_spacing_mm"].get<double>(), 7.5);
 }
 
 TEST(FfdRegistration, TwoVoxelSpacingWithoutRegularisationStaysFiniteAndUnfolded) {

@@ -524,6 +524,12 @@ double ffd_bending_coarsest_weight(const FfdParams& p) {
   return ffd_bending_weight(p);
 }
 
+double ffd_final_spacing(const FfdParams& p, const Geometry& fixed) {
+  if (p.spacing_mm != 0) return p.spacing_mm;
+  constexpr double kVoxels = 5, kLargestAutomaticMm = 10;
+  return std::min(kLargestAutomaticMm, kVoxels * fixed.spacing.minCoeff());
+}
+
 double ffd_finest_tolerance(const FfdParams& p) {
   if (p.finest_tolerance >= 0) return p.finest_tolerance;
   return p.metric == SimilarityMetric::NMI ? 1e-4 : p.tolerance;
@@ -551,7 +557,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   p.bending_coarsest = ffd_bending_coarsest_weight(params_);
   const bool normalise = ffd_normalises_metric(params_);
   p.finest_tolerance = ffd_finest_tolerance(params_);
-  require(p.spacing_mm > 0 && std::isfinite(p.spacing_mm), "ffd: --spacing must be positive");
+  require(p.spacing_mm >= 0 && std::isfinite(p.spacing_mm), "ffd: --spacing must be positive (0: automatic)");
+  p.spacing_mm = ffd_final_spacing(params_, fixed_in.geometry);
   require(p.levels >= 1 && p.levels <= 8, "ffd: levels must be in 1..8");
   require(p.sample_jitter >= 0 && p.sample_jitter <= 0.5, "ffd: sample_jitter must be in [0, 0.5] voxels");
   require(p.overlap_margin >= 0 && std::isfinite(p.overlap_margin), "ffd: overlap_margin must be >= 0 voxels");
@@ -731,6 +738,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   rep.details = {{"metric", metric_name(p.metric)},
                  {"levels", level_details},
                  {"spacing_mm", p.spacing_mm},
+                 {"spacing_rule", params_.spacing_mm == 0 ? "automatic: 5 finest fixed voxels, at most 10 mm" : "given"},
                  {"pyramid_levels", levels},
                  {"image_levels", pair.levels},
                  {"sample_jitter", p.sample_jitter},

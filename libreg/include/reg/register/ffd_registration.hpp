@@ -59,7 +59,10 @@ FfdOverlap ffd_resolve_overlap(FfdOverlap o, const Geometry& fixed, const Geomet
 
 struct FfdParams {
   SimilarityMetric metric = SimilarityMetric::NMI;
-  double spacing_mm = 10;        // final control-point spacing (mm, isotropic)
+  // Final control-point spacing (mm, isotropic); 0: automatic, 5 of the fixed image's finest voxel
+  // axis and at most 10 mm (NiftyReg f3d's 5 voxels; 10 mm from 2 mm voxels up, as before session
+  // 7; 6.84 mm at 1.368 mm took seeds 1-5 from 0.181 / 0.242 to 0.119 / 0.227 mm, docs/register.md).
+  double spacing_mm = 0;
   int levels = 3;                // pyramid levels; coarsest lattice spacing = spacing·2^(levels−1)
   int bins = 64;                 // NMI histogram bins (plus 5 padding bins for the Parzen window)
   // Sampling of the moving image (similarity_metric.hpp). Cubic took the phantom from 0.142 to
@@ -150,6 +153,9 @@ bool ffd_normalises_metric(const FfdParams& p);
 double ffd_bending_weight(const FfdParams& p);
 // The coarsest level's bending weight run() uses: p.bending_coarsest, or the default when < 0.
 double ffd_bending_coarsest_weight(const FfdParams& p);
+// The final control-point spacing run() uses for this fixed image (mm): p.spacing_mm, or the
+// automatic one when it is 0.
+double ffd_final_spacing(const FfdParams& p, const Geometry& fixed);
 // The finest level's tolerance run() uses: p.finest_tolerance, or the metric's default when < 0.
 double ffd_finest_tolerance(const FfdParams& p);
 
