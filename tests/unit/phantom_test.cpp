@@ -336,6 +336,7 @@ TEST(BreastPhantom, PartialVolumeStepSetsTheSubSamples) {
   const auto point = render(false, 1.0), coarse = render(true, 10.0), standard = render(true, 1.0), fine = render(true, 0.5);
   const auto two_by_two_by_three = render(true, 0.9);   // ceil(1.5 / 0.9) = 2, ceil(2.5 / 0.9) = 3
   EXPECT_NE(coarse, point);                 // 2 x 2 x 2 sub-samples, not point sampling
+  EXPECT_EQ(coarse, render(true, 1.5));     // ceil(1.5 / 1.5) = 1 → 2, ceil(2.5 / 1.5) = 2: also 2 x 2 x 2
   EXPECT_NE(coarse, standard);
   EXPECT_EQ(standard, two_by_two_by_three);  // 1 mm: 2 x 2 x 3 sub-samples
   std::size_t changed = 0;
