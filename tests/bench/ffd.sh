@@ -194,7 +194,7 @@ cat "$table"
 # Speed-accuracy sweep on both pairs (one run each); the default is marked.
 # SWEEP=1: the full grid auto/5/10/20 mm x 2/3 levels x 50/150 iterations x 32/64 bins (32 rows; auto =
 # reg-ffd's default final spacing, 5 fixed voxels, at most 10 mm);
-# SWEEP=quick: 12 rows around the default, trilinear sampling included (what docs/register.md shows). SWEEP_ONLY=1 skips the
+# SWEEP=quick: 16 rows around the default (3 at the automatic spacing), trilinear sampling included (what docs/register.md shows). SWEEP_ONLY=1 skips the
 # peer table (reuses OUT/mono and OUT/multi).
 configs=()
 if [ "${SWEEP:-1}" = quick ]; then
