@@ -58,6 +58,9 @@ int main(int argc, char** argv) {
   tool.app.add_option("--finest-tolerance", p.finest_tolerance, "Tolerance of the finest level (default: nmi 1e-4, ssd/ncc --tolerance; the coarser levels use --tolerance)")->check(CLI::NonNegativeNumber);
   tool.app.add_option("--sampling", p.sampling, "Fraction (0,1] of fixed voxels used")->capture_default_str()->check(CLI::Range(1e-6, 1.0));
   tool.app.add_option("--max-samples", p.max_samples, "Cap on fixed samples per level (0: no cap)")->capture_default_str();
+  tool.app.add_option("--max-samples-per-control-point", p.max_samples_per_control_point,
+                      "Second cap: samples per control point of the level's lattice (0: none)")
+      ->capture_default_str();
   tool.app.add_flag("--no-folding-correction", no_folding, "Report folding but do not correct it");
   tool.app.add_option("--image-levels", p.image_levels,
                       "Image pyramid levels (<= --levels; the coarsest lattice levels share the coarsest image; 0: = --levels)")

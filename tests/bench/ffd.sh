@@ -21,7 +21,8 @@
 #   tests/bench/ffd.sh [BUILD_DIR] [OUT_DIR]
 #   env: REPEATS (3), PEER_REPEATS (1), THREADS (2), SWEEP (1 | quick | 0), SWEEP_ONLY (0), VOXEL (1.368),
 #        OFFSET (0.5 voxel; 0: no offset rows), PV_STEP (the phantom's partial-volume sub-sample
-#        spacing in mm, bench-ffd prepare --pv-step; empty: the phantom default, ≤ 1 mm and ≥ 2 per axis)
+#        spacing in mm, bench-ffd prepare --pv-step; empty: the phantom default, ≤ 1 mm and ≥ 2 per axis),
+#        PAIRS / TOOLS (a subset of the table's pairs / tools; default all)
 #
 # The machine is shared and noisy: quote medians, compare only runs of the same session.
 set -euo pipefail
@@ -128,7 +129,9 @@ table="$out/ffd-bench.md"
 
 offset="${OFFSET:-0.5}"
 pairs="mono multi"; [ "$offset" != 0 ] && pairs="$pairs mono-offset multi-offset"
-for pair in $pairs mono-resample multi-resample; do
+# PAIRS / TOOLS (env, optional): run only these pairs / tools of the table (e.g. at VOXEL=0.684,
+# where the whole table takes long): PAIRS="mono multi" TOOLS="regfem elastix elastix-nmi".
+for pair in ${PAIRS:-$pairs mono-resample multi-resample}; do
   [ "${SWEEP_ONLY:-0}" = 1 ] && break
   d="$out/$pair"; [ "${pair%-offset}" != "$pair" ] && d="$out/$pair$offset"; mkdir -p "$d"
   render=analytic; case $pair in *-resample) render=resample ;; esac
@@ -136,6 +139,9 @@ for pair in $pairs mono-resample multi-resample; do
     $(case $pair in *-offset) echo --moving-offset "$offset" ;; esac) ${PV_STEP:+--pv-step "$PV_STEP"}
   tools="regfem regfem-all regfem-linear elastix elastix-nmi $fine_peer plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
   case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-all regfem-drop elastix $fine_peer" ;; esac
+  if [ -n "${TOOLS:-}" ]; then
+    kept=""; for tool in $tools; do case " $TOOLS " in *" $tool "*) kept="$kept $tool" ;; esac; done; tools="$kept"
+  fi
   for tool in $tools; do
     : > "$d/$tool.times"; : > "$d/$tool.cpu"
     n=$repeats; case $tool in elastix-nmi|elastix-5vox|plastimatch*|regfem-drop) n=$peer_repeats ;; esac
@@ -179,14 +185,17 @@ echo "load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)" >> "$table"
 # The issue's figures: multi / mono RMSE, and elastix / regfem time (medians).
 if [ "${SWEEP_ONLY:-0}" != 1 ]; then
   col() { awk -F'|' -v p="$1" -v t="$2" -v c="$3" '{gsub(/ /,"",$2); gsub(/ /,"",$3)} $2==p && $3==t {gsub(/ /,"",$c); print $c}' "$table"; }
+  # a / b to two decimals, or "–" where a row is missing (PAIRS / TOOLS subsets).
+  ratio() { if [ -n "$1" ] && [ -n "$2" ]; then echo "$1 / $2" | bc -l | cut -c1-4; else echo "–"; fi; }
   for p in $pairs; do
-    echo "$p: CPU elastix/regfem $(echo "$(col $p elastix 6) / $(col $p regfem 6)" | bc -l | cut -c1-4)x," \
-      "wall $(echo "$(col $p elastix 5) / $(col $p regfem 5)" | bc -l | cut -c1-4)x," \
-      "RMSE regfem/elastix $(echo "$(col $p regfem 7) / $(col $p elastix 7)" | bc -l | cut -c1-4)x" \
-      "$([ -n "$fine_peer" ] && echo "(elastix-5vox $(echo "$(col $p regfem 7) / $(col $p elastix-5vox 7)" | bc -l | cut -c1-4)x)")" >> "$table"
+    [ -n "$(col "$p" regfem 6)" ] || continue
+    echo "$p: CPU elastix/regfem $(ratio "$(col "$p" elastix 6)" "$(col "$p" regfem 6)")x," \
+      "wall $(ratio "$(col "$p" elastix 5)" "$(col "$p" regfem 5)")x," \
+      "RMSE regfem/elastix $(ratio "$(col "$p" regfem 7)" "$(col "$p" elastix 7)")x" \
+      "(elastix-nmi $(ratio "$(col "$p" regfem 7)" "$(col "$p" elastix-nmi 7)")x$([ -n "$fine_peer" ] && echo ", elastix-5vox $(ratio "$(col "$p" regfem 7)" "$(col "$p" elastix-5vox 7)")x"))" >> "$table"
   done
-  echo "multi / mono RMSE (regfem): $(echo "$(col multi regfem 7) / $(col mono regfem 7)" | bc -l | cut -c1-4)x" \
-    "(resampled session-3 pair: $(echo "$(col multi-resample regfem 7) / $(col mono-resample regfem 7)" | bc -l | cut -c1-4)x)" >> "$table"
+  echo "multi / mono RMSE (regfem): $(ratio "$(col multi regfem 7)" "$(col mono regfem 7)")x" \
+    "(resampled session-3 pair: $(ratio "$(col multi-resample regfem 7)" "$(col mono-resample regfem 7)")x)" >> "$table"
 fi
 cat "$table"
 

@@ -64,10 +64,11 @@ expect_fail "constant" "$bin/reg-ffd" --quiet --fixed constant.nii.gz --moving m
 expect_fail "empty" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --fixed-mask empty_mask.nii.gz --output-field bad.nii.gz
 expect_fail "do not overlap" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving far.nii.gz --output-field bad.nii.gz
 expect_fail "do not overlap" "$bin/reg-affine" --quiet --fixed fixed.nii.gz --moving far.nii.gz --output-transform bad.tfm
+expect_fail "max_samples_per_control_point" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --max-samples-per-control-point -1 --output-field bad.nii.gz
 expect_fail "clip percentiles" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --clip-percentiles 60 40 --output-field bad.nii.gz
 # --clip-percentiles reaches the registration (the report) and --overlap auto resolves to drop on one grid.
 "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --output-field U2.nii.gz --spacing 10 --levels 1 \
-  --max-iterations 2 --clip-percentiles 0 100 --report ffd2.json
-"$PY" -c "import json; d = json.load(open('ffd2.json'))['registration']['details']; assert d['clip_percentiles'] == [0, 100], d['clip_percentiles']; assert d['overlap'] == 'auto' and d['overlap_applied'] == 'drop', d"
+  --max-iterations 2 --clip-percentiles 0 100 --max-samples-per-control-point 4 --report ffd2.json
+"$PY" -c "import json; d = json.load(open('ffd2.json'))['registration']['details']; assert d['clip_percentiles'] == [0, 100], d['clip_percentiles']; assert d['overlap'] == 'auto' and d['overlap_applied'] == 'drop', d; assert d['max_samples_per_control_point'] == 4, d; l = d['levels'][0]; assert l['samples_before_overlap'] <= 1.1 * 4 * l['control_points'], l"
 [ ! -e bad.nii.gz ] && [ ! -e bad.tfm ] || { echo "partial output left behind"; exit 1; }
 echo ok

@@ -895,6 +895,11 @@ TEST(FfdRegistration, ExtremesGiveClearErrors) {
   EXPECT_THROW(FfdRegistration(bad).run(c.fixed, c.moving, null_progress()), Error);
   bad.spacing_mm = std::nan("");
   EXPECT_THROW(FfdRegistration(bad).run(c.fixed, c.moving, null_progress()), Error);
+  bad = p;
+  bad.max_samples_per_control_point = -1;
+  EXPECT_THROW(FfdRegistration(bad).run(c.fixed, c.moving, null_progress()), Error);
+  bad.max_samples_per_control_point = std::nan("");
+  EXPECT_THROW(FfdRegistration(bad).run(c.fixed, c.moving, null_progress()), Error);
 }
 
 // spacing_mm = 0 (the default): 5 of the fixed image's finest voxel axis, at most 10 mm; a given
@@ -921,6 +926,44 @@ TEST(FfdRegistration, AutomaticSpacingIsFiveFinestVoxelsAndAtMostTenMm) {
   EXPECT_DOUBLE_EQ(r.report.details["spacing_mm"].get<double>(), 7.5);
   EXPECT_NE(r.report.details["spacing_rule"].get<std::string>().find("automatic"), std::string::npos);
   EXPECT_DOUBLE_EQ(r.report.details["levels"][0]["control_spacing_mm"].get<double>(), 7.5);
+}
+
+// max_samples_per_control_point: a second cap, K x the level's control points (at least 16), the
+// smaller of the two; 0 (the default) leaves max_samples alone. The coarse levels get fewer samples.
+TEST(FfdRegistration, SamplesPerControlPointCapsTheCoarseLevels) {
+  FfdParams p;
+  EXPECT_EQ(ffd_level_sample_cap(p, 1000), p.max_samples);
+  p.max_samples_per_control_point = 32;
+  EXPECT_EQ(ffd_level_sample_cap(p, 1000), 32000u);
+  EXPECT_EQ(ffd_level_sample_cap(p, 100000), p.max_samples);
+  EXPECT_EQ(ffd_level_sample_cap(p, 0), 16u);
+  p.max_samples = 0;  // no count cap: the per-point one alone
+  EXPECT_EQ(ffd_level_sample_cap(p, 100000), 3200000u);
+  p.max_samples_per_control_point = 0.5;
+  EXPECT_EQ(ffd_level_sample_cap(p, 1001), 501u);
+
+  FfdCase c(24, {1.5, 1.5, 3}, false);
+  FfdParams q;
+  q.spacing_mm = 6;
+  q.levels = 2;
+  q.max_iterations = 2;
+  q.max_samples_per_control_point = 2;
+  const auto r = FfdRegistration(q).run(c.fixed, c.moving, null_progress());
+  EXPECT_DOUBLE_EQ(r.report.details["max_samples_per_control_point"].get<double>(), 2);
+  const auto& levels = r.report.details["levels"];
+  ASSERT_EQ(levels.size(), 2u);
+  for (const auto& level : levels) {
+    // The subsample is a deterministic hash draw of fraction cap / candidates: about the cap.
+    const double cap = 2.0 * level["control_points"].get<double>();
+    const auto samples = level["samples_before_overlap"].get<double>();
+    EXPECT_LE(samples, 1.2 * cap + 10) << level.dump();
+    EXPECT_GE(samples, 0.8 * cap - 10) << level.dump();
+  }
+  // Uncapped, the coarse level samples its whole (smaller) image: more than 2 per control point.
+  q.max_samples_per_control_point = 0;
+  const auto u = FfdRegistration(q).run(c.fixed, c.moving, null_progress());
+  EXPECT_GT(u.report.details["levels"][0]["samples_before_overlap"].get<std::size_t>(),
+            levels[0]["samples_before_overlap"].get<std::size_t>());
 }
 
 TEST(FfdRegistration, TwoVoxelSpacingWithoutRegularisationStaysFiniteAndUnfolded) {

@@ -530,6 +530,14 @@ double ffd_final_spacing(const FfdParams& p, const Geometry& fixed) {
   return std::min(kLargestAutomaticMm, kVoxels * fixed.spacing.minCoeff());
 }
 
+std::size_t ffd_level_sample_cap(const FfdParams& p, std::size_t control_points) {
+  if (!(p.max_samples_per_control_point > 0)) return p.max_samples;
+  const auto per_point =
+      static_cast<std::size_t>(std::ceil(p.max_samples_per_control_point * static_cast<double>(control_points)));
+  const std::size_t cap = std::max<std::size_t>(per_point, 16);
+  return p.max_samples == 0 ? cap : std::min(p.max_samples, cap);
+}
+
 double ffd_finest_tolerance(const FfdParams& p) {
   if (p.finest_tolerance >= 0) return p.finest_tolerance;
   return p.metric == SimilarityMetric::NMI ? 1e-4 : p.tolerance;
@@ -560,6 +568,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   require(p.spacing_mm >= 0 && std::isfinite(p.spacing_mm), "ffd: --spacing must be positive (0: automatic)");
   p.spacing_mm = ffd_final_spacing(params_, fixed_in.geometry);
   require(p.levels >= 1 && p.levels <= 8, "ffd: levels must be in 1..8");
+  require(p.max_samples_per_control_point >= 0 && std::isfinite(p.max_samples_per_control_point),
+          "ffd: max_samples_per_control_point must be >= 0 (0: no such cap)");
   require(p.sample_jitter >= 0 && p.sample_jitter <= 0.5, "ffd: sample_jitter must be in [0, 0.5] voxels");
   require(p.overlap_margin >= 0 && std::isfinite(p.overlap_margin), "ffd: overlap_margin must be >= 0 voxels");
   require(p.max_iterations >= 0, "ffd: max_iterations must be >= 0");
@@ -606,7 +616,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     L.D = F.geometry.direction;
     L.tables = detail::make_tables(F.geometry, transform.lattice());
     // Samples: every mask voxel, or a deterministic subsample (sampling, max_samples).
-    L.samples = detail::level_samples(pair, static_cast<int>(img(l)), p.sampling, p.max_samples, "ffd");
+    L.samples = detail::level_samples(pair, static_cast<int>(img(l)), p.sampling,
+                                      ffd_level_sample_cap(p, transform.lattice().voxel_count()), "ffd");
     L.R = L.samples.world_to_index.cast<float>();
     const std::size_t ns = L.samples.voxel.size();
     // Sub-voxel jitter (sample_jitter): offsets in fixed index units, fixed values interpolated.
@@ -764,6 +775,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"finest_tolerance", p.finest_tolerance},
                  {"sampling", p.sampling},
                  {"max_samples", p.max_samples},
+                 {"max_samples_per_control_point", p.max_samples_per_control_point},
                  {"jacobian_min", jmin},
                  {"jacobian_max", jmax},
                  {"folded_fraction", counted ? static_cast<double>(folded) / counted : 0.0},

@@ -96,6 +96,14 @@ struct FfdParams {
   double max_step_voxels = 1;    // largest line-search step, in voxels of the level (mm = ×max spacing)
   double sampling = 1;           // fraction (0,1] of mask voxels used (deterministic subsample)
   std::size_t max_samples = 262144;  // per level cap on samples (deterministic subsample); 0 = all
+  // A second per-level cap: this many samples per control point of the level's lattice (0: none).
+  // The coarse lattices have few control points but, on fine images, as many samples as the fine
+  // ones: at 0.684 x 0.684 x 2.5 mm the 13.7 mm level has 63 samples per point and 40 % of the CPU.
+  // Measured there (seed 1, docs/register.md session 8; mono ; multi mm, CPU s): off 0.101 ; 0.214,
+  // 10.4 ; 9.7 — 32: 0.105 ; 0.227, 7.2 ; 7.4 — 16: 0.102 ; 0.272 — 8 (with 1M samples at the
+  // finest level): the multimodal coarse level fails (1.98 mm). Off by default: a speed knob for
+  // mono-modal pairs on fine grids; below ~32 the multimodal joint histogram is too sparse.
+  double max_samples_per_control_point = 0;
   double clip_low_percentile = 1, clip_high_percentile = 99;  // intensity outlier clipping
   int min_level_size = 16;       // an image axis stops halving below this many voxels
   bool correct_folding = true;   // after each level, remove det J ≤ jacobian_floor
@@ -156,6 +164,10 @@ double ffd_bending_coarsest_weight(const FfdParams& p);
 // The final control-point spacing run() uses for this fixed image (mm): p.spacing_mm, or the
 // automatic one when it is 0.
 double ffd_final_spacing(const FfdParams& p, const Geometry& fixed);
+// The sample cap of a level whose lattice has this many control points: max_samples (0: none),
+// and max_samples_per_control_point x control_points (at least 16) where that is set and smaller.
+// The samples are a deterministic hash draw of fraction cap / candidates: about the cap (±1 %).
+std::size_t ffd_level_sample_cap(const FfdParams& p, std::size_t control_points);
 // The finest level's tolerance run() uses: p.finest_tolerance, or the metric's default when < 0.
 double ffd_finest_tolerance(const FfdParams& p);
 
