@@ -52,48 +52,77 @@ struct NodeOps {
   // out(node) = Σ k0 k1 k2 c(node + offsets) on interior nodes (zero elsewhere), applied as
   // three 1-D passes (9 taps instead of 27).
   void apply(const std::vector<Eigen::Vector3d>& c, std::array<int, 3> ord, std::vector<Eigen::Vector3d>& out) const {
-    std::vector<Eigen::Vector3d> a = c, b(c.size(), Eigen::Vector3d::Zero());
-    const std::ptrdiff_t stride[3] = {1, n[0], static_cast<std::ptrdiff_t>(n[0]) * n[1]};
-    for (int axis = 0; axis < 3; ++axis) {
-      const auto k = kernel(ord[axis], axis);
-      std::fill(b.begin(), b.end(), Eigen::Vector3d::Zero());
-      for (int z = 0; z < n[2]; ++z)
-        for (int y = 0; y < n[1]; ++y)
-          for (int x = 0; x < n[0]; ++x) {
-            const int pos[3] = {x, y, z};
-            if (pos[axis] < 1 || pos[axis] > n[axis] - 2) continue;
-            const std::size_t q = idx(x, y, z);
-            b[q] = k[0] * a[q - stride[axis]] + k[1] * a[q] + k[2] * a[q + stride[axis]];
-          }
-      a.swap(b);
-    }
-    out.swap(a);
+    resize(a_, c.size());
+    resize(b_, c.size());
+    filter_pass(c, 0, kernel(ord[0], 0), a_);
+    filter_pass(a_, 1, kernel(ord[1], 1), b_);
+    out.resize(c.size());
+    filter_pass(b_, 2, kernel(ord[2], 2), out);
   }
   // g += apply^T(r): the transposed passes in reverse order.
   void adjoint(const std::vector<Eigen::Vector3d>& r, std::array<int, 3> ord, std::vector<Eigen::Vector3d>& g) const {
-    std::vector<Eigen::Vector3d> a = r, b(r.size());
-    const std::ptrdiff_t stride[3] = {1, n[0], static_cast<std::ptrdiff_t>(n[0]) * n[1]};
+    resize(a_, r.size());
+    resize(b_, r.size());
     // Only interior nodes carry a result.
     for (int z = 0; z < n[2]; ++z)
       for (int y = 0; y < n[1]; ++y)
-        for (int x = 0; x < n[0]; ++x)
-          if (x < 1 || y < 1 || z < 1 || x > n[0] - 2 || y > n[1] - 2 || z > n[2] - 2) a[idx(x, y, z)].setZero();
-    for (int axis = 2; axis >= 0; --axis) {
-      const auto k = kernel(ord[axis], axis);
-      std::fill(b.begin(), b.end(), Eigen::Vector3d::Zero());
-      for (int z = 0; z < n[2]; ++z)
-        for (int y = 0; y < n[1]; ++y)
-          for (int x = 0; x < n[0]; ++x) {
-            const int pos[3] = {x, y, z};
-            if (pos[axis] < 1 || pos[axis] > n[axis] - 2) continue;
-            const std::size_t q = idx(x, y, z);
-            b[q - stride[axis]] += k[0] * a[q];
-            b[q] += k[1] * a[q];
-            b[q + stride[axis]] += k[2] * a[q];
-          }
-      a.swap(b);
-    }
-    for (std::size_t q = 0; q < g.size(); ++q) g[q] += a[q];
+        for (int x = 0; x < n[0]; ++x) {
+          const std::size_t q = idx(x, y, z);
+          const bool edge = x < 1 || y < 1 || z < 1 || x > n[0] - 2 || y > n[1] - 2 || z > n[2] - 2;
+          a_[q] = edge ? Eigen::Vector3d::Zero() : r[q];
+        }
+    transposed_pass(a_, 2, kernel(ord[2], 2), b_);
+    transposed_pass(b_, 1, kernel(ord[1], 1), a_);
+    transposed_pass(a_, 0, kernel(ord[0], 0), b_);
+    for (std::size_t q = 0; q < g.size(); ++q) g[q] += b_[q];
+  }
+
+ private:
+  // Scratch of the passes, reused across calls (a level's energy is evaluated by one thread).
+  mutable std::vector<Eigen::Vector3d> a_, b_;
+  static void resize(std::vector<Eigen::Vector3d>& v, std::size_t size) {
+    if (v.size() != size) v.assign(size, Eigen::Vector3d::Zero());
+  }
+  std::ptrdiff_t stride(int axis) const {
+    return axis == 0 ? 1 : axis == 1 ? n[0] : static_cast<std::ptrdiff_t>(n[0]) * n[1];
+  }
+  // Calls f(q, position along axis) for every node, z-y-x order.
+  template <class F>
+  void for_nodes(int axis, F&& f) const {
+    for (int z = 0; z < n[2]; ++z)
+      for (int y = 0; y < n[1]; ++y) {
+        const std::size_t row = idx(0, y, z);
+        const int along = axis == 1 ? y : z;
+        for (int x = 0; x < n[0]; ++x) f(row + static_cast<std::size_t>(x), axis == 0 ? x : along);
+      }
+  }
+  // out[q] = k0 in[q − s] + k1 in[q] + k2 in[q + s] on nodes interior along axis, 0 elsewhere.
+  void filter_pass(const std::vector<Eigen::Vector3d>& in, int axis, const std::array<double, 3>& k,
+                   std::vector<Eigen::Vector3d>& out) const {
+    const std::ptrdiff_t s = stride(axis);
+    const int last = n[axis] - 2;
+    for_nodes(axis, [&](std::size_t q, int pos) {
+      if (pos < 1 || pos > last) {
+        out[q].setZero();
+        return;
+      }
+      out[q] = k[0] * in[q - s] + k[1] * in[q] + k[2] * in[q + s];
+    });
+  }
+  // The transpose of filter_pass as a gather: out[q] collects, in increasing source order (the
+  // order in which the scatter b[q' − s] += k0 in[q'], b[q'] += k1 in[q'], b[q' + s] += k2 in[q']
+  // over interior q' would add them), the taps of its interior neighbours — bit-identical to it.
+  void transposed_pass(const std::vector<Eigen::Vector3d>& in, int axis, const std::array<double, 3>& k,
+                       std::vector<Eigen::Vector3d>& out) const {
+    const std::ptrdiff_t s = stride(axis);
+    const int last = n[axis] - 2;
+    for_nodes(axis, [&](std::size_t q, int pos) {
+      Eigen::Vector3d t = Eigen::Vector3d::Zero();
+      if (pos - 1 >= 1 && pos - 1 <= last) t += k[2] * in[q - s];
+      if (pos >= 1 && pos <= last) t += k[1] * in[q];
+      if (pos + 1 >= 1 && pos + 1 <= last) t += k[0] * in[q + s];
+      out[q] = t;
+    });
   }
 };
 
