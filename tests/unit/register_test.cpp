@@ -928,6 +928,61 @@ TEST(FfdRegistration, AutomaticSpacingIsFiveFinestVoxelsAndAtMostTenMm) {
   EXPECT_DOUBLE_EQ(r.report.details["levels"][0]["control_spacing_mm"].get<double>(), 7.5);
 }
 
+// The bending energy at the nodes, analytically: coefficients sampled from u = (a x², b x z, 0)
+// reproduce that quadratic up to a constant, so ∂²u_x/∂x² = 2a, ∂²u_y/∂x∂z = b (counted twice):
+// E = 4a² + 2b² exactly; an affine field costs nothing; the gradient is the energy's.
+TEST(FfdBendingEnergy, QuadraticFieldGivesTheAnalyticEnergyAndAffineNone) {
+  Geometry g;
+  g.size = {8, 7, 6};
+  g.spacing = {2.0, 3.0, 2.5};
+  g.origin = {-7, 4, 1};
+  BSplineTransform t(g);
+  const double a = 0.01, b = 0.02;
+  for (int k = 0; k < g.size[2]; ++k)
+    for (int j = 0; j < g.size[1]; ++j)
+      for (int i = 0; i < g.size[0]; ++i) {
+        const Eigen::Vector3d x = g.voxel_world(i, j, k);
+        t.coefficients()[g.linear_index(i, j, k)] = {a * x.x() * x.x(), b * x.x() * x.z(), 0};
+      }
+  EXPECT_NEAR(ffd_bending_energy(t), 4 * a * a + 2 * b * b, 1e-12);
+  Eigen::Matrix3d A;
+  A << 0.1, -0.2, 0.05, 0.3, 0.02, -0.1, 0.0, 0.4, -0.3;
+  for (int k = 0; k < g.size[2]; ++k)
+    for (int j = 0; j < g.size[1]; ++j)
+      for (int i = 0; i < g.size[0]; ++i)
+        t.coefficients()[g.linear_index(i, j, k)] = A * g.voxel_world(i, j, k) + Eigen::Vector3d(1, 2, 3);
+  EXPECT_NEAR(ffd_bending_energy(t), 0.0, 1e-20);
+}
+
+TEST(FfdBendingEnergy, GradientMatchesCentralDifferences) {
+  Geometry g;
+  g.size = {7, 6, 5};
+  g.spacing = {2.0, 1.5, 3.0};
+  BSplineTransform t(g);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> uni(-1, 1);
+  for (auto& c : t.coefficients()) c = {uni(rng), uni(rng), uni(rng)};
+  std::vector<Eigen::Vector3d> grad;
+  const double e = ffd_bending_energy(t, &grad);
+  ASSERT_EQ(grad.size(), t.coefficients().size());
+  EXPECT_GT(e, 0);
+  const double h = 1e-4;
+  double largest = 0;
+  for (std::size_t n = 0; n < grad.size(); ++n)
+    for (int d = 0; d < 3; ++d) {
+      // The energy is quadratic: the central difference is exact up to rounding.
+      const double keep = t.coefficients()[n][d];
+      t.coefficients()[n][d] = keep + h;
+      const double up = ffd_bending_energy(t);
+      t.coefficients()[n][d] = keep - h;
+      const double down = ffd_bending_energy(t);
+      t.coefficients()[n][d] = keep;
+      EXPECT_NEAR(grad[n][d], (up - down) / (2 * h), 1e-7 * (1 + std::abs(grad[n][d]))) << n << " " << d;
+      largest = std::max(largest, std::abs(grad[n][d]));
+    }
+  EXPECT_GT(largest, 1e-3);  // the check is not vacuous
+}
+
 // max_samples_per_control_point: a second cap, K x the level's control points (at least 16), the
 // smaller of the two; 0 (the default) leaves max_samples alone. The coarse levels get fewer samples.
 TEST(FfdRegistration, SamplesPerControlPointCapsTheCoarseLevels) {

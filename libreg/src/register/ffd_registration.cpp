@@ -559,6 +559,12 @@ double ffd_final_spacing(const FfdParams& p, const Geometry& fixed) {
   return std::min(kLargestAutomaticMm, kVoxels * fixed.spacing.minCoeff());
 }
 
+double ffd_bending_energy(const BSplineTransform& transform, std::vector<Eigen::Vector3d>* gradient) {
+  if (gradient && gradient->size() != transform.coefficients().size())
+    gradient->assign(transform.coefficients().size(), Eigen::Vector3d::Zero());
+  return bending_energy(NodeOps(transform.lattice()), transform.coefficients(), gradient);
+}
+
 std::size_t ffd_level_sample_cap(const FfdParams& p, std::size_t control_points) {
   if (!(p.max_samples_per_control_point > 0)) return p.max_samples;
   const auto per_point =

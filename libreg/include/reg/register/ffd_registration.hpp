@@ -168,6 +168,11 @@ double ffd_final_spacing(const FfdParams& p, const Geometry& fixed);
 // and max_samples_per_control_point x control_points (at least 16) where that is set and smaller.
 // The samples are a deterministic hash draw of fraction cap / candidates: about the cap (±1 %).
 std::size_t ffd_level_sample_cap(const FfdParams& p, std::size_t control_points);
+// The bending energy run() penalises (Rueckert et al. 1999, at the lattice nodes): the mean over
+// the interior nodes of Σ_ij |∂²u/∂s_i∂s_j|² (s in mm along the lattice axes, each cross term
+// counted twice), in mm⁻². With `gradient`, adds ∂E/∂d_n (per coefficient, mm⁻³) to it (resized
+// to the lattice when it has another size).
+double ffd_bending_energy(const BSplineTransform& transform, std::vector<Eigen::Vector3d>* gradient = nullptr);
 // The finest level's tolerance run() uses: p.finest_tolerance, or the metric's default when < 0.
 double ffd_finest_tolerance(const FfdParams& p);
 
