@@ -1013,6 +1013,7 @@ TEST(FfdRegistration, SamplesPerControlPointCapsTheCoarseLevels) {
     const auto samples = level["samples_before_overlap"].get<double>();
     EXPECT_LE(samples, 1.2 * cap + 10) << level.dump();
     EXPECT_GE(samples, 0.8 * cap - 10) << level.dump();
+    EXPECT_DOUBLE_EQ(level["samples_per_control_point"].get<double>(), samples / (cap / 2)) << level.dump();
   }
   // Uncapped, the coarse level samples its whole (smaller) image: more than 2 per control point.
   q.max_samples_per_control_point = 0;
