@@ -22,7 +22,8 @@
 #   env: REPEATS (3), PEER_REPEATS (1), THREADS (2), SWEEP (1 | quick | 0), SWEEP_ONLY (0), VOXEL (1.368),
 #        OFFSET (0.5 voxel; 0: no offset rows), PV_STEP (the phantom's partial-volume sub-sample
 #        spacing in mm, bench-ffd prepare --pv-step; empty: the phantom default, ≤ 1 mm and ≥ 2 per axis),
-#        PAIRS / TOOLS (a subset of the table's pairs / tools; default all)
+#        PAIRS / TOOLS (a subset of the table's pairs / tools; default all), SEED (the phantom seed of
+#        the pairs, 1; the pairs are cached in OUT_DIR: give each seed its own)
 #
 # The machine is shared and noisy: quote medians, compare only runs of the same session.
 set -euo pipefail
@@ -135,7 +136,7 @@ for pair in ${PAIRS:-$pairs mono-resample multi-resample}; do
   [ "${SWEEP_ONLY:-0}" = 1 ] && break
   d="$out/$pair"; [ "${pair%-offset}" != "$pair" ] && d="$out/$pair$offset"; mkdir -p "$d"
   render=analytic; case $pair in *-resample) render=resample ;; esac
-  [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --render $render $(case $pair in multi*) echo --multimodal ;; esac) \
+  [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --seed "${SEED:-1}" --render $render $(case $pair in multi*) echo --multimodal ;; esac) \
     $(case $pair in *-offset) echo --moving-offset "$offset" ;; esac) ${PV_STEP:+--pv-step "$PV_STEP"}
   tools="regfem regfem-all regfem-linear elastix elastix-nmi $fine_peer plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
   case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-all regfem-drop elastix $fine_peer" ;; esac
