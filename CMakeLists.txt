@@ -22,6 +22,10 @@ if(REGFEM_WERROR)
   list(APPEND REGFEM_WARNINGS -Werror)
 endif()
 if(REGFEM_SANITIZE)
+  # -O1 -g1 after the build type's flags: the level ASan recommends, with line tables for the
+  # reports' stack traces. A cold sanitizer build of the unit tests took 18 min at -O2 -g on 2
+  # cores; the slowest unit compiles 2.2x faster (58 -> 26 s).
+  add_compile_options(-O1 -g1)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
 endif()
