@@ -166,7 +166,8 @@ double ffd_bending_coarsest_weight(const FfdParams& p);
 double ffd_final_spacing(const FfdParams& p, const Geometry& fixed);
 // The sample cap of a level whose lattice has this many control points: max_samples (0: none),
 // and max_samples_per_control_point x control_points (at least 16) where that is set and smaller.
-// The samples are a deterministic hash draw of fraction cap / candidates: about the cap (±1 %).
+// The samples are a deterministic hash draw of fraction cap / candidates: about the cap (within
+// ~1 % for caps of thousands, the binomial spread).
 std::size_t ffd_level_sample_cap(const FfdParams& p, std::size_t control_points);
 // The bending energy run() penalises (Rueckert et al. 1999, at the lattice nodes): the mean over
 // the interior nodes of Σ_ij |∂²u/∂s_i∂s_j|² (s in mm along the lattice axes, each cross term
