@@ -996,6 +996,10 @@ TEST(FfdRegistration, SamplesPerControlPointCapsTheCoarseLevels) {
   EXPECT_EQ(ffd_level_sample_cap(p, 100000), 3200000u);
   p.max_samples_per_control_point = 0.5;
   EXPECT_EQ(ffd_level_sample_cap(p, 1001), 501u);
+  p.max_samples_per_control_point = 1e300;  // beyond size_t: no per-point cap, no overflow
+  EXPECT_EQ(ffd_level_sample_cap(p, 1000), 0u);
+  p.max_samples = 262144;
+  EXPECT_EQ(ffd_level_sample_cap(p, 1000), 262144u);
 
   FfdCase c(24, {1.5, 1.5, 3}, false);
   FfdParams q;

@@ -567,9 +567,10 @@ double ffd_bending_energy(const BSplineTransform& transform, std::vector<Eigen::
 
 std::size_t ffd_level_sample_cap(const FfdParams& p, std::size_t control_points) {
   if (!(p.max_samples_per_control_point > 0)) return p.max_samples;
-  const auto per_point =
-      static_cast<std::size_t>(std::ceil(p.max_samples_per_control_point * static_cast<double>(control_points)));
-  const std::size_t cap = std::max<std::size_t>(per_point, 16);
+  const double per_point = std::ceil(p.max_samples_per_control_point * static_cast<double>(control_points));
+  // A K so large that the product leaves size_t caps nothing (and must not be cast).
+  if (!(per_point < 1e18)) return p.max_samples;
+  const std::size_t cap = std::max<std::size_t>(static_cast<std::size_t>(per_point), 16);
   return p.max_samples == 0 ? cap : std::min(p.max_samples, cap);
 }
 
