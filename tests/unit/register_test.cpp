@@ -16,6 +16,8 @@
 #include "reg/register/bspline_transform.hpp"
 #include "reg/register/ffd_registration.hpp"
 #include "reg/register/landmark_align.hpp"
+#include "reg/transform/affine_transform.hpp"
+#include "reg/transform/field_transform.hpp"
 #include "reg/phantom/breast_phantom.hpp"
 #include "reg/phantom/known_warp.hpp"
 #include "small_phantom.hpp"
@@ -172,9 +174,9 @@ TEST(BSplineEngine, SampleSynthesisAnalysisAndJacobiansAreBitIdenticalToTheDense
   std::normal_distribution<double> N(0, 1);
   std::vector<Eigen::Vector3d> c(lat.voxel_count());
   for (auto& v : c) v = Eigen::Vector3d(N(rng), N(rng), N(rng));
-  std::vector<int> voxels;  // ascending, ~1/3 of the voxels, whole slabs left out
+  std::vector<int> voxels;  // ascending, ~1/3 of the voxels; slab 4 and row 3 of every slab left out
   for (int v = 0; v < static_cast<int>(img.voxel_count()); ++v)
-    if (v / (13 * 11) != 4 && std::uniform_real_distribution<double>(0, 1)(rng) < 0.35) voxels.push_back(v);
+    if (v / (13 * 11) != 4 && (v / 13) % 11 != 3 && std::uniform_real_distribution<double>(0, 1)(rng) < 0.35) voxels.push_back(v);
   std::vector<Eigen::Vector3d> values(voxels.size()), dense(img.voxel_count(), Eigen::Vector3d::Zero()), a, b, Sc, at;
   for (std::size_t s = 0; s < voxels.size(); ++s) dense[voxels[s]] = values[s] = Eigen::Vector3d(N(rng), N(rng), N(rng));
   for (std::array<int, 3> ord : {std::array<int, 3>{0, 0, 0}, std::array<int, 3>{1, 0, 0}, std::array<int, 3>{0, 0, 1}}) {
@@ -189,6 +191,17 @@ TEST(BSplineEngine, SampleSynthesisAnalysisAndJacobiansAreBitIdenticalToTheDense
   std::vector<int> unsorted = voxels;
   std::swap(unsorted[0], unsorted[1]);
   EXPECT_FALSE(detail::analyze_at(tab, unsorted, values, {0, 0, 0}, b));
+  // Unsorted voxels (and repeats) take synthesize_at's dense route: the same values.
+  unsorted.push_back(unsorted[5]);
+  detail::synthesize(tab, c, {0, 0, 0}, Sc);
+  detail::synthesize_at(tab, c, {0, 0, 0}, unsorted, at);
+  for (std::size_t s = 0; s < unsorted.size(); ++s) EXPECT_EQ(at[s], Sc[unsorted[s]]);
+  std::vector<int> visits(img.voxel_count(), 0);
+  detail::for_each_value(tab, c, [&](std::ptrdiff_t v, const Eigen::Vector3d& u) {
+    ++visits[v];
+    EXPECT_EQ(u, Sc[v]);
+  });
+  for (int n : visits) EXPECT_EQ(n, 1);
   std::array<std::vector<Eigen::Vector3d>, 3> col;
   const std::array<std::array<int, 3>, 3> ord = {{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};
   for (int d = 0; d < 3; ++d) detail::synthesize(tab, c, ord[d], col[d]);
@@ -198,6 +211,38 @@ TEST(BSplineEngine, SampleSynthesisAnalysisAndJacobiansAreBitIdenticalToTheDense
     for (int d = 0; d < 3; ++d) EXPECT_EQ(Eigen::Vector3d(G.col(d)), col[d][v]);
   });
   for (int n : seen) EXPECT_EQ(n, 1);
+}
+
+// BSplineTransform::rasterise takes separable passes on a grid along the lattice (no or an affine
+// initial transform): the per-voxel apply(x) − x up to rounding; any other grid or initial
+// transform goes through apply() itself.
+TEST(BSplineTransform, RasteriseMatchesApplyOnAlignedAndRotatedGrids) {
+  Geometry img = cube(12, {1.5, 1.25, 2.5});
+  img.size = {12, 10, 7};
+  std::mt19937 rng(3);
+  std::normal_distribution<double> N(0, 1);
+  Eigen::Matrix4d A = Eigen::Matrix4d::Identity();
+  A.topLeftCorner<3, 3>() += 0.05 * Eigen::Matrix3d::Random();
+  A.topRightCorner<3, 1>() = Eigen::Vector3d(2, -1, 0.5);
+  const TransformPtr affine = std::make_shared<AffineTransform>(A);
+  for (const TransformPtr& init : {TransformPtr(), affine}) {
+    BSplineTransform t(BSplineTransform::lattice_covering(img, 4), init);
+    for (auto& v : t.coefficients()) v = Eigen::Vector3d(N(rng), N(rng), N(rng));
+    Geometry rotated = img;  // not along the lattice: the per-voxel route
+    rotated.direction = Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    for (const Geometry& g : {img, rotated}) {
+      const DisplacementField u = t.rasterise(g);
+      ASSERT_EQ(u.voxels.size(), g.voxel_count());
+      double worst = 0;
+      for (int k = 0; k < g.size[2]; ++k)
+        for (int j = 0; j < g.size[1]; ++j)
+          for (int i = 0; i < g.size[0]; ++i) {
+            const Eigen::Vector3d x = g.voxel_world(i, j, k);
+            worst = std::max(worst, (u.at(i, j, k).cast<double>() - (t.apply(x) - x)).norm());
+          }
+      EXPECT_LT(worst, 1e-5) << (init ? "affine initial" : "no initial");  // float output of ~3 mm vectors
+    }
+  }
 }
 
 // NMI with the joint histogram of an earlier value evaluation at the same positions: the same value
@@ -527,6 +572,39 @@ TEST(FfdRegistration, AnisotropicVoxelsAndAnInitialAffine) {
       }
   EXPECT_LT(std::sqrt(ss / n), 0.3 * std::sqrt(ss0 / n));
   EXPECT_GT(r.report.details["jacobian_min"].get<double>(), 0);
+}
+
+// The report's final det J statistics are those of ffd_jacobian_determinant on the fixed grid (inside
+// the mask when given), whether they come from the finest level's own determinants (no or an affine
+// initial transform) or are recomputed (a field as initial transform).
+TEST(FfdRegistration, ReportedJacobianStatisticsAreThoseOfTheFinalTransform) {
+  FfdCase c(24, {2, 2, 2.5}, false);
+  Mask half(c.g);
+  for (int k = 0; k < c.g.size[2]; ++k)
+    for (int j = 0; j < c.g.size[1]; ++j)
+      for (int i = 0; i < c.g.size[0] / 2 + 4; ++i) half.at(i, j, k) = 1;
+  DisplacementField shift(c.g, Eigen::Vector3f(0.3f, -0.2f, 0.1f));
+  const TransformPtr field_init = std::make_shared<FieldTransform>(shift);
+  FfdParams p;
+  p.spacing_mm = 8;
+  p.levels = 2;
+  p.max_iterations = 20;
+  for (int variant = 0; variant < 3; ++variant) {
+    FfdRegistration ffd(p);
+    if (variant == 1) ffd.fixed_mask(half);
+    if (variant == 2) ffd.initial(field_init);
+    const auto r = ffd.run(c.fixed, c.moving, null_progress());
+    const ImageF det = ffd_jacobian_determinant(r.transform, c.g);
+    double jmin = std::numeric_limits<double>::infinity(), jmax = -jmin;
+    for (std::size_t v = 0; v < det.voxels.size(); ++v) {
+      if (variant == 1 && !half.voxels[v]) continue;
+      jmin = std::min(jmin, static_cast<double>(det.voxels[v]));
+      jmax = std::max(jmax, static_cast<double>(det.voxels[v]));
+    }
+    EXPECT_EQ(r.report.details["jacobian_min"].get<double>(), jmin) << "variant " << variant;
+    EXPECT_EQ(r.report.details["jacobian_max"].get<double>(), jmax) << "variant " << variant;
+    EXPECT_LT(jmin, 1.0);  // a deformation was recovered (det J not 1 everywhere)
+  }
 }
 
 TEST(FfdRegistration, ResultsDoNotDependOnTheThreadCount) {

@@ -2,7 +2,9 @@
 
 #include <cmath>
 
+#include "engine.hpp"
 #include "reg/core/error.hpp"
+#include "reg/transform/affine_transform.hpp"
 
 namespace reg {
 
@@ -79,6 +81,23 @@ Eigen::Vector3d BSplineTransform::displacement(const Eigen::Vector3d& world) con
       for (int a = 0; a < 4; ++a)
         u += (s.w[0][a] * wbc) * coefficients_[lattice_.linear_index(s.node[0][a], s.node[1][b], s.node[2][c])];
     }
+  return u;
+}
+
+DisplacementField BSplineTransform::rasterise(const Geometry& grid) const {
+  const bool aligned = (grid.direction - lattice_.direction).cwiseAbs().maxCoeff() < 1e-6;
+  const auto* affine = dynamic_cast<const AffineTransform*>(initial_.get());
+  if (!aligned || (initial_ && !affine) || coefficients_.empty()) return Transform::rasterise(grid);
+  DisplacementField u(grid, Eigen::Vector3f::Zero());
+  const Eigen::Matrix4d A = affine ? affine->matrix() : Eigen::Matrix4d::Identity();
+  const Eigen::Matrix3d L = A.topLeftCorner<3, 3>() - Eigen::Matrix3d::Identity();
+  const Eigen::Vector3d b = A.topRightCorner<3, 1>();
+  const int nx = grid.size[0], ny = grid.size[1];
+  detail::for_each_value(detail::make_tables(grid, lattice_), coefficients_, [&](std::ptrdiff_t v, const Eigen::Vector3d& d) {
+    const int i = static_cast<int>(v % nx), j = static_cast<int>((v / nx) % ny), k = static_cast<int>(v / (static_cast<std::ptrdiff_t>(nx) * ny));
+    const Eigen::Vector3d x = grid.voxel_world(i, j, k);
+    u.voxels[static_cast<std::size_t>(v)] = (affine ? Eigen::Vector3d(L * x + b + d) : d).cast<float>();
+  });
   return u;
 }
 

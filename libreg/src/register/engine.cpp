@@ -178,14 +178,13 @@ std::vector<Eigen::Vector3d>& scratch(int which) {
 
 // The z and y passes of the synthesis: B(a, j, k) = Σ_b,c B_b(j) B_c(k) coeffs(a, b, c), rows of L0,
 // into scratch(into) (1 … 3; scratch(0) holds the z pass).
-const std::vector<Eigen::Vector3d>& synthesize_zy(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c,
-                                                  std::array<int, 3> order, int into = 1) {
+// The z pass of the synthesis: A(a, b, k) = Σ_c B_c(k) coeffs(a, b, c), into scratch(0).
+const std::vector<Eigen::Vector3d>& synthesize_z(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c,
+                                                 std::array<int, 3> order) {
   const int L0 = t.lattice_size[0], L1 = t.lattice_size[1];
-  const int N1 = t.image_size[1], N2 = t.image_size[2];
+  const int N2 = t.image_size[2];
   std::vector<Eigen::Vector3d>& A = scratch(0);
-  std::vector<Eigen::Vector3d>& B = scratch(into);
   A.resize(static_cast<std::size_t>(L0) * L1 * N2);
-  B.resize(static_cast<std::size_t>(L0) * N1 * N2);
 #pragma omp parallel for schedule(static)
   for (int k = 0; k < N2; ++k) {
     const auto& nz = t.axis[2].node[k];
@@ -197,39 +196,43 @@ const std::vector<Eigen::Vector3d>& synthesize_zy(const LatticeTables& t, const 
         A[a + static_cast<std::size_t>(L0) * (b + static_cast<std::size_t>(L1) * k)] = s;
       }
   }
+  return A;
+}
+
+// One row of the y pass: row(a) = Σ_b B_b(j) A(a, b, k), a = 0 … L0−1.
+inline void synthesize_row(const LatticeTables& t, const std::vector<Eigen::Vector3d>& A, std::array<int, 3> order, int j,
+                           int k, Eigen::Vector3d* row) {
+  const int L0 = t.lattice_size[0], L1 = t.lattice_size[1];
+  const auto& ny = t.axis[1].node[j];
+  const auto& wy = weights(t.axis[1], order[1], j);
+  for (int a = 0; a < L0; ++a) {
+    Eigen::Vector3d s = Eigen::Vector3d::Zero();
+    for (int q = 0; q < 4; ++q) s += wy[q] * A[a + static_cast<std::size_t>(L0) * (ny[q] + static_cast<std::size_t>(L1) * k)];
+    row[a] = s;
+  }
+}
+
+// The z and y passes of the synthesis: B(a, j, k) = Σ_b,c B_b(j) B_c(k) coeffs(a, b, c), rows of L0,
+// into scratch(into) (1 … 3; scratch(0) holds the z pass).
+const std::vector<Eigen::Vector3d>& synthesize_zy(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c,
+                                                  std::array<int, 3> order, int into = 1) {
+  const int L0 = t.lattice_size[0];
+  const int N1 = t.image_size[1], N2 = t.image_size[2];
+  const std::vector<Eigen::Vector3d>& A = synthesize_z(t, c, order);
+  std::vector<Eigen::Vector3d>& B = scratch(into);
+  B.resize(static_cast<std::size_t>(L0) * N1 * N2);
 #pragma omp parallel for schedule(static)
   for (int k = 0; k < N2; ++k)
-    for (int j = 0; j < N1; ++j) {
-      const auto& ny = t.axis[1].node[j];
-      const auto& wy = weights(t.axis[1], order[1], j);
-      for (int a = 0; a < L0; ++a) {
-        Eigen::Vector3d s = Eigen::Vector3d::Zero();
-        for (int q = 0; q < 4; ++q) s += wy[q] * A[a + static_cast<std::size_t>(L0) * (ny[q] + static_cast<std::size_t>(L1) * k)];
-        B[a + static_cast<std::size_t>(L0) * (j + static_cast<std::size_t>(N1) * k)] = s;
-      }
-    }
+    for (int j = 0; j < N1; ++j) synthesize_row(t, A, order, j, k, B.data() + static_cast<std::size_t>(L0) * (j + static_cast<std::size_t>(N1) * k));
   return B;
 }
 
-// The y and z passes of the analysis, from B (rows of L0 per image row (j, k)); B is scratch(1).
-void analyze_yz(const LatticeTables& t, std::array<int, 3> order, std::vector<Eigen::Vector3d>& c) {
+// The z pass of the analysis: coeffs(a, b, c) = Σ_k B_c(k) A(a, b, k), from A = scratch(0).
+void analyze_z(const LatticeTables& t, std::array<int, 3> order, std::vector<Eigen::Vector3d>& c) {
   const int L0 = t.lattice_size[0], L1 = t.lattice_size[1], L2 = t.lattice_size[2];
-  const int N1 = t.image_size[1], N2 = t.image_size[2];
-  const std::vector<Eigen::Vector3d>& B = scratch(1);
-  std::vector<Eigen::Vector3d>& A = scratch(0);
-  A.assign(static_cast<std::size_t>(L0) * L1 * N2, Eigen::Vector3d::Zero());
+  const int N2 = t.image_size[2];
+  const std::vector<Eigen::Vector3d>& A = scratch(0);
   c.assign(static_cast<std::size_t>(L0) * L1 * L2, Eigen::Vector3d::Zero());
-#pragma omp parallel for schedule(static)
-  for (int k = 0; k < N2; ++k)
-    for (int j = 0; j < N1; ++j) {
-      const auto& ny = t.axis[1].node[j];
-      const auto& wy = weights(t.axis[1], order[1], j);
-      const Eigen::Vector3d* in = B.data() + static_cast<std::size_t>(L0) * (j + static_cast<std::size_t>(N1) * k);
-      for (int q = 0; q < 4; ++q) {
-        Eigen::Vector3d* out = A.data() + static_cast<std::size_t>(L0) * (ny[q] + static_cast<std::size_t>(L1) * k);
-        for (int a = 0; a < L0; ++a) out[a] += wy[q] * in[a];
-      }
-    }
 #pragma omp parallel for schedule(static)
   for (int b = 0; b < L1; ++b)
     for (int k = 0; k < N2; ++k) {
@@ -241,6 +244,31 @@ void analyze_yz(const LatticeTables& t, std::array<int, 3> order, std::vector<Ei
         for (int a = 0; a < L0; ++a) out[a] += wz[q] * in[a];
       }
     }
+}
+
+// One row of the analysis' y pass: A(a, b, k) += B_b(j) row(a) for the 4 nodes b of image row j.
+inline void analyze_row(const LatticeTables& t, std::array<int, 3> order, int j, int k, const Eigen::Vector3d* row,
+                        std::vector<Eigen::Vector3d>& A) {
+  const int L0 = t.lattice_size[0], L1 = t.lattice_size[1];
+  const auto& ny = t.axis[1].node[j];
+  const auto& wy = weights(t.axis[1], order[1], j);
+  for (int q = 0; q < 4; ++q) {
+    Eigen::Vector3d* out = A.data() + static_cast<std::size_t>(L0) * (ny[q] + static_cast<std::size_t>(L1) * k);
+    for (int a = 0; a < L0; ++a) out[a] += wy[q] * row[a];
+  }
+}
+
+// The y and z passes of the analysis, from B (rows of L0 per image row (j, k)); B is scratch(1).
+void analyze_yz(const LatticeTables& t, std::array<int, 3> order, std::vector<Eigen::Vector3d>& c) {
+  const int L0 = t.lattice_size[0], L1 = t.lattice_size[1];
+  const int N1 = t.image_size[1], N2 = t.image_size[2];
+  const std::vector<Eigen::Vector3d>& B = scratch(1);
+  std::vector<Eigen::Vector3d>& A = scratch(0);
+  A.assign(static_cast<std::size_t>(L0) * L1 * N2, Eigen::Vector3d::Zero());
+#pragma omp parallel for schedule(static)
+  for (int k = 0; k < N2; ++k)
+    for (int j = 0; j < N1; ++j) analyze_row(t, order, j, k, B.data() + static_cast<std::size_t>(L0) * (j + static_cast<std::size_t>(N1) * k), A);
+  analyze_z(t, order, c);
 }
 }  // namespace
 
@@ -266,18 +294,58 @@ void synthesize(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c, s
 void synthesize_at(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c, std::array<int, 3> order,
                    const std::vector<int>& voxels, std::vector<Eigen::Vector3d>& out) {
   const int L0 = t.lattice_size[0];
-  const int N0 = t.image_size[0];
-  const std::vector<Eigen::Vector3d>& B = synthesize_zy(t, c, order);
+  const int N0 = t.image_size[0], N1 = t.image_size[1], N2 = t.image_size[2];
   const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(voxels.size());
   out.resize(voxels.size());
-#pragma omp parallel for schedule(static)
-  for (std::ptrdiff_t s = 0; s < n; ++s) {
-    const int v = voxels[s], i = v % N0, jk = v / N0;  // jk = j + N1·k: the row's index in B
-    const Eigen::Vector3d* row = B.data() + static_cast<std::size_t>(L0) * jk;
+  auto x_pass = [&](const Eigen::Vector3d* row, int i) {
     const auto& nx = t.axis[0].node[i];
     const auto& wx = weights(t.axis[0], order[0], i);
-    out[s] = wx[0] * row[nx[0]] + wx[1] * row[nx[1]] + wx[2] * row[nx[2]] + wx[3] * row[nx[3]];
+    return Eigen::Vector3d(wx[0] * row[nx[0]] + wx[1] * row[nx[1]] + wx[2] * row[nx[2]] + wx[3] * row[nx[3]]);
+  };
+  if (!std::is_sorted(voxels.begin(), voxels.end())) {  // any order: through the dense y pass
+    const std::vector<Eigen::Vector3d>& B = synthesize_zy(t, c, order);
+#pragma omp parallel for schedule(static)
+    for (std::ptrdiff_t s = 0; s < n; ++s) {
+      const int v = voxels[s], jk = v / N0;  // jk = j + N1·k: the row's index in B
+      out[s] = x_pass(B.data() + static_cast<std::size_t>(L0) * jk, v % N0);
+    }
+    return;
   }
+  // Ascending voxels: the y pass only for the image rows that hold samples, one row at a time (the
+  // dense pass's arithmetic, bit-identical; at fine levels its L0 x N1 x N2 buffer outgrew the caches).
+  const std::vector<Eigen::Vector3d>& A = synthesize_z(t, c, order);
+  const std::ptrdiff_t slab = static_cast<std::ptrdiff_t>(N0) * N1;
+#pragma omp parallel
+  {
+    std::vector<Eigen::Vector3d> row(static_cast<std::size_t>(L0));
+#pragma omp for schedule(static)
+    for (int k = 0; k < N2; ++k) {
+      auto s = static_cast<std::size_t>(std::lower_bound(voxels.begin(), voxels.end(), k * slab) - voxels.begin());
+      while (s < voxels.size() && voxels[s] < (k + 1) * slab) {
+        const int jk = voxels[s] / N0;
+        synthesize_row(t, A, order, jk - N1 * k, k, row.data());
+        for (; s < voxels.size() && voxels[s] / N0 == jk; ++s) out[s] = x_pass(row.data(), voxels[s] % N0);
+      }
+    }
+  }
+}
+
+void for_each_value(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c,
+                    const std::function<void(std::ptrdiff_t, const Eigen::Vector3d&)>& f) {
+  const std::vector<Eigen::Vector3d>& B = synthesize_zy(t, c, {0, 0, 0});
+  const int L0 = t.lattice_size[0];
+  const int N0 = t.image_size[0], N1 = t.image_size[1], N2 = t.image_size[2];
+#pragma omp parallel for schedule(static)
+  for (int k = 0; k < N2; ++k)
+    for (int j = 0; j < N1; ++j) {
+      const Eigen::Vector3d* row = B.data() + static_cast<std::size_t>(L0) * (j + static_cast<std::size_t>(N1) * k);
+      const std::ptrdiff_t v0 = static_cast<std::ptrdiff_t>(N0) * (j + static_cast<std::ptrdiff_t>(N1) * k);
+      for (int i = 0; i < N0; ++i) {
+        const auto& nx = t.axis[0].node[i];
+        const auto& wx = t.axis[0].w[i];
+        f(v0 + i, wx[0] * row[nx[0]] + wx[1] * row[nx[1]] + wx[2] * row[nx[2]] + wx[3] * row[nx[3]]);
+      }
+    }
 }
 
 void for_each_jacobian(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c,
@@ -329,24 +397,35 @@ bool analyze_at(const LatticeTables& t, const std::vector<int>& voxels, const st
                 std::array<int, 3> order, std::vector<Eigen::Vector3d>& c) {
   if (!std::is_sorted(voxels.begin(), voxels.end()) || std::adjacent_find(voxels.begin(), voxels.end()) != voxels.end())
     return false;
-  const int L0 = t.lattice_size[0];
+  const int L0 = t.lattice_size[0], L1 = t.lattice_size[1];
   const int N0 = t.image_size[0], N1 = t.image_size[1], N2 = t.image_size[2];
-  std::vector<Eigen::Vector3d>& B = scratch(1);
-  B.assign(static_cast<std::size_t>(L0) * N1 * N2, Eigen::Vector3d::Zero());
+  std::vector<Eigen::Vector3d>& A = scratch(0);
+  A.assign(static_cast<std::size_t>(L0) * L1 * N2, Eigen::Vector3d::Zero());
   const std::ptrdiff_t slab = static_cast<std::ptrdiff_t>(N0) * N1;
-#pragma omp parallel for schedule(static)
-  for (int k = 0; k < N2; ++k) {
-    // The samples of slab k, in ascending voxel order: the dense pass's order of the non-zero terms.
-    auto s = static_cast<std::size_t>(std::lower_bound(voxels.begin(), voxels.end(), k * slab) - voxels.begin());
-    for (; s < voxels.size() && voxels[s] < (k + 1) * slab; ++s) {
-      const int v = voxels[s], i = v % N0, jk = v / N0;
-      Eigen::Vector3d* row = B.data() + static_cast<std::size_t>(L0) * jk;
-      const auto& nx = t.axis[0].node[i];
-      const auto& wx = weights(t.axis[0], order[0], i);
-      for (int q = 0; q < 4; ++q) row[nx[q]] += wx[q] * values[s];
+  // Row by row: the x pass of one image row's samples (ascending: the dense pass's order of the
+  // non-zero terms), then its y pass into A. Rows without samples add only zeros to A, which change
+  // no sum (A holds no −0: it starts at +0 and a sum that cancels rounds to +0): skipped.
+  // Bit-identical to analyze() of the dense image, without its L0 x N1 x N2 buffer.
+#pragma omp parallel
+  {
+    std::vector<Eigen::Vector3d> row(static_cast<std::size_t>(L0));
+#pragma omp for schedule(static)
+    for (int k = 0; k < N2; ++k) {
+      auto s = static_cast<std::size_t>(std::lower_bound(voxels.begin(), voxels.end(), k * slab) - voxels.begin());
+      while (s < voxels.size() && voxels[s] < (k + 1) * slab) {
+        const int jk = voxels[s] / N0;
+        std::fill(row.begin(), row.end(), Eigen::Vector3d::Zero());
+        for (; s < voxels.size() && voxels[s] / N0 == jk; ++s) {
+          const int i = voxels[s] % N0;
+          const auto& nx = t.axis[0].node[i];
+          const auto& wx = weights(t.axis[0], order[0], i);
+          for (int q = 0; q < 4; ++q) row[nx[q]] += wx[q] * values[s];
+        }
+        analyze_row(t, order, jk - N1 * k, k, row.data(), A);
+      }
     }
   }
-  analyze_yz(t, order, c);
+  analyze_z(t, order, c);
   return true;
 }
 

@@ -78,6 +78,10 @@ void synthesize_at(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c
 // three dense images. f is called from several threads at once (distinct v).
 void for_each_jacobian(const LatticeTables& t, const std::vector<Eigen::Vector3d>& coeffs,
                        const std::function<void(std::ptrdiff_t, const Eigen::Matrix3d&)>& f);
+// f(v, u) for every voxel v (linear index) of the image grid, u = synthesize() with order 0 at v,
+// bit-identical, without the dense image. f is called from several threads at once (distinct v).
+void for_each_value(const LatticeTables& t, const std::vector<Eigen::Vector3d>& coeffs,
+                    const std::function<void(std::ptrdiff_t, const Eigen::Vector3d&)>& f);
 // analyze() of the dense image that is values[s] at voxels[s] and zero elsewhere, bit-identical to it
 // (the zero terms change no sum). voxels must be strictly ascending; returns false (c untouched) if not.
 bool analyze_at(const LatticeTables& t, const std::vector<int>& voxels, const std::vector<Eigen::Vector3d>& values,

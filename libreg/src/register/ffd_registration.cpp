@@ -642,6 +642,9 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   // Data-term scale: metric_weight, or (normalised) 1 / RMS gradient at the coarsest level's start.
   double data_scale = p.metric_weight, data_gradient_rms = 0;
 
+  // The finest level's determinants, when its grid is the fixed image's and J_init is constant:
+  // the final statistics below are those values (the same passes), not recomputed.
+  std::vector<double> finest_det;
   for (int l = 0; l < levels; ++l) {
     Timer level_timer;
     if (l > 0) transform = transform.refined();
@@ -770,19 +773,27 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                {"samples_before_overlap", ns_all}});
     level_details.push_back(std::move(lj));
     rep.residual = m1.similarity;
+    const Geometry& g = fixed_in.geometry;
+    if (l == levels - 1 && (!initial_ || affine_init) && L.grid.size == g.size && L.grid.spacing == g.spacing &&
+        L.grid.origin == g.origin && L.grid.direction == g.direction)
+      finest_det = std::move(det);
   }
   progress.update(1.0, "done");
 
   // Final Jacobian statistics on the full-resolution fixed grid (inside the mask when given).
-  const ImageF det = ffd_jacobian_determinant(transform, fixed_in.geometry);
+  // (ffd_jacobian_determinant's values: the same expression, stored as float.)
+  ImageF det_image;
+  if (finest_det.empty()) det_image = ffd_jacobian_determinant(transform, fixed_in.geometry);
+  const std::size_t nv = finest_det.empty() ? det_image.voxels.size() : finest_det.size();
   double jmin = std::numeric_limits<double>::infinity(), jmax = -jmin;
   std::size_t folded = 0, counted = 0;
-  for (std::size_t v = 0; v < det.voxels.size(); ++v) {
+  for (std::size_t v = 0; v < nv; ++v) {
     if (mp && !mp->voxels[v]) continue;
     ++counted;
-    jmin = std::min(jmin, static_cast<double>(det.voxels[v]));
-    jmax = std::max(jmax, static_cast<double>(det.voxels[v]));
-    folded += !(det.voxels[v] > 0);
+    const float d = finest_det.empty() ? det_image.voxels[v] : static_cast<float>(finest_det[v]);
+    jmin = std::min(jmin, static_cast<double>(d));
+    jmax = std::max(jmax, static_cast<double>(d));
+    folded += !(d > 0);
   }
   rep.seconds = timer.seconds();
   rep.details = {{"metric", metric_name(p.metric)},

@@ -15,8 +15,9 @@ class Transform {
   virtual Eigen::Vector3d apply(const Eigen::Vector3d& world) const = 0;
   // Spatial Jacobian dT/dx at a point. Default: central differences with step 1e-3 mm.
   virtual Eigen::Matrix3d jacobian(const Eigen::Vector3d& world) const;
-  // u(x) = apply(x) − x at every voxel centre of `grid` (OpenMP; deterministic).
-  DisplacementField rasterise(const Geometry& grid) const;
+  // u(x) = apply(x) − x at every voxel centre of `grid` (OpenMP; deterministic). Virtual so that a
+  // transform with a faster exact route (BSplineTransform: separable passes) can take it.
+  virtual DisplacementField rasterise(const Geometry& grid) const;
 };
 
 using TransformPtr = std::shared_ptr<const Transform>;
