@@ -607,6 +607,40 @@ TEST(FfdRegistration, ReportedJacobianStatisticsAreThoseOfTheFinalTransform) {
   }
 }
 
+// Line-search trials in closed form (u0 + t·ud at the samples, the bending energy's quadratic in t)
+// take the same path as trials evaluated from scratch: the same iterations and evaluations per level
+// and the same lattice up to rounding, for CG and L-BFGS, mono- and multi-modal; with a
+// linear-elastic penalty the trials go from scratch (the same result as switched off).
+TEST(FfdRegistration, ClosedFormLineTrialsFollowTheFromScratchPath) {
+  for (const bool multimodal : {false, true})
+    for (const FfdOptimiser opt : {FfdOptimiser::CG, FfdOptimiser::LBFGS})
+      for (const double elastic : {0.0, 0.05}) {
+        FfdCase c(24, {2, 2, 2.5}, multimodal);
+        FfdParams p;
+        p.spacing_mm = 8;
+        p.levels = 2;
+        p.max_iterations = 25;
+        p.optimiser = opt;
+        p.linear_elastic = elastic;
+        FfdParams q = p;
+        q.closed_form_line_trials = false;
+        const auto a = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+        const auto b = FfdRegistration(q).run(c.fixed, c.moving, null_progress());
+        const auto &la = a.report.details["levels"], &lb = b.report.details["levels"];
+        ASSERT_EQ(la.size(), lb.size());
+        for (std::size_t l = 0; l < la.size(); ++l) {
+          EXPECT_EQ(la[l]["iterations"], lb[l]["iterations"]) << multimodal << " " << static_cast<int>(opt) << " level " << l;
+          EXPECT_EQ(la[l]["evaluations"], lb[l]["evaluations"]);
+          EXPECT_NEAR(la[l]["energy_after"].get<double>(), lb[l]["energy_after"].get<double>(), 1e-12);
+        }
+        double worst = 0;
+        for (std::size_t n = 0; n < a.transform.coefficients().size(); ++n)
+          worst = std::max(worst, (a.transform.coefficients()[n] - b.transform.coefficients()[n]).norm());
+        EXPECT_LT(worst, 1e-9) << "mm";
+        EXPECT_GT(la[0]["iterations"].get<int>(), 3);  // the line search did run
+      }
+}
+
 TEST(FfdRegistration, ResultsDoNotDependOnTheThreadCount) {
   FfdCase c(32, {2, 2, 2}, true);
   FfdParams p;

@@ -1082,7 +1082,7 @@ class RelativeDecreaseStop {
 
 CgResult minimise_cg(std::vector<double>& x, const std::function<double(const std::vector<double>&)>& value,
                      const std::function<double(const std::vector<double>&, std::vector<double>&)>& value_grad,
-                     const CgParams& p, const std::function<void(int, double)>& after_step) {
+                     const CgParams& p, const std::function<void(int, double)>& after_step, const LineFunction& line) {
   CgResult res;
   const std::size_t n = x.size();
   std::vector<double> g(n), g_prev, d(n), d_prev, trial(n);
@@ -1122,11 +1122,17 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
     for (std::size_t i = 0; i < n; ++i) dn[i] = d[i] / maxlen;
     // Line search along dn, from the best point found so far.
     double total = 0, best = f, s = std::clamp(step, p.min_step, p.max_step);
+    if (line) line.begin(x, dn);
     for (int e = 0; e < 12 && s >= p.min_step; ++e) {
       if (total + s > p.max_step) s = p.max_step - total;
       if (s < p.min_step) break;
-      for (std::size_t i = 0; i < n; ++i) trial[i] = x[i] + (total + s) * dn[i];
-      const double ft = value(trial);
+      double ft;
+      if (line) {
+        ft = line.value(total + s);
+      } else {
+        for (std::size_t i = 0; i < n; ++i) trial[i] = x[i] + (total + s) * dn[i];
+        ft = value(trial);
+      }
       ++res.evaluations;
       if (ft < best) {
         best = ft;
@@ -1171,7 +1177,8 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
 
 CgResult minimise_lbfgs(std::vector<double>& x, const std::function<double(const std::vector<double>&)>& value,
                         const std::function<double(const std::vector<double>&, std::vector<double>&)>& value_grad,
-                        const CgParams& p, int memory, const std::function<void(int, double)>& after_step) {
+                        const CgParams& p, int memory, const std::function<void(int, double)>& after_step,
+                        const LineFunction& line) {
   CgResult res;
   const std::size_t n = x.size();
   const int m = std::max(1, memory);
@@ -1224,9 +1231,14 @@ CgResult minimise_lbfgs(std::vector<double>& x, const std::function<double(const
     // Backtracking Armijo line search with safeguarded interpolation.
     double t = 1, ft = 0, t_prev = 0, f_prev = 0;
     bool accepted = false;
+    if (line) line.begin(x, d);
     for (int e = 0; e < 20 && t * dlen >= p.min_step; ++e) {
-      for (std::size_t i = 0; i < n; ++i) trial[i] = x[i] + t * d[i];
-      ft = value(trial);
+      if (line) {
+        ft = line.value(t);
+      } else {
+        for (std::size_t i = 0; i < n; ++i) trial[i] = x[i] + t * d[i];
+        ft = value(trial);
+      }
       ++res.evaluations;
       if (std::isfinite(ft) && ft <= f + 1e-4 * t * slope) {
         accepted = true;
@@ -1261,6 +1273,8 @@ CgResult minimise_lbfgs(std::vector<double>& x, const std::function<double(const
       S.clear(), Y.clear(), rho.clear();  // restart once from the steepest descent
       continue;
     }
+    if (line)
+      for (std::size_t i = 0; i < n; ++i) trial[i] = x[i] + t * d[i];
     const double f_new = value_grad(trial, g_new);
     ++res.evaluations;
     // Correction pair s = t d, y = Δg (kept when the curvature is positive).

@@ -219,15 +219,27 @@ struct CgResult {
   double value = 0;
   double gradient_norm = 0;   // largest block (node) length of the gradient at the end
 };
+// An objective's restriction to a line, for the minimisers' line searches: begin(x0, d) once per
+// search direction, then value(t) = f(x0 + t·d) (equal up to rounding) for each trial step t. An
+// energy that is cheap along a line (sample displacements linear in t, a quadratic penalty in
+// closed form) skips its from-scratch passes there; empty: every trial calls value(x0 + t·d).
+struct LineFunction {
+  std::function<void(const std::vector<double>& x0, const std::vector<double>& d)> begin;
+  std::function<double(double t)> value;
+  explicit operator bool() const { return begin && value; }
+};
 // CG settings of a level: steps in mm of the level's coarsest voxel size.
 CgParams level_cg(const ImageF& level, int max_iterations, double max_step_voxels, double min_step_fraction,
                   double tolerance, int block);
 // Minimises f over x by Polak–Ribière CG with a NiftyReg-style line search (grow ×1.1 on
 // success, halve on failure, ≤ 12 evaluations per iteration). value_grad(x, g) returns f and
-// fills g; value(x) returns f only. after_step(iteration, f) may be used for progress.
+// fills g; value(x) returns f only. after_step(iteration, f) may be used for progress. `line`
+// (optional) evaluates the trials instead of value(); the gradient is taken at x0 + t·d as computed
+// here (the same bits as a trial's point, so an energy may reuse that trial's work).
 CgResult minimise_cg(std::vector<double>& x, const std::function<double(const std::vector<double>&)>& value,
                      const std::function<double(const std::vector<double>&, std::vector<double>&)>& value_grad,
-                     const CgParams& p, const std::function<void(int, double)>& after_step = {});
+                     const CgParams& p, const std::function<void(int, double)>& after_step = {},
+                     const LineFunction& line = {});
 
 // Minimises f by limited-memory BFGS (Nocedal 1980; Nocedal & Wright 2006, Alg. 7.4: two-loop
 // recursion with H0 = sᵀy / yᵀy) with a backtracking Armijo line search (c1 = 1e-4; safeguarded
@@ -241,6 +253,7 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
 // arithmetic only: the result is as thread-independent as value / value_grad.
 CgResult minimise_lbfgs(std::vector<double>& x, const std::function<double(const std::vector<double>&)>& value,
                         const std::function<double(const std::vector<double>&, std::vector<double>&)>& value_grad,
-                        const CgParams& p, int memory, const std::function<void(int, double)>& after_step = {});
+                        const CgParams& p, int memory, const std::function<void(int, double)>& after_step = {},
+                        const LineFunction& line = {});
 
 }  // namespace reg::detail

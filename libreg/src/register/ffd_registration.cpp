@@ -210,6 +210,67 @@ class LevelEnergy {
 
   double value(const std::vector<double>& x) { return evaluate(x, nullptr); }
   double value_grad(const std::vector<double>& x, std::vector<double>& g) { return evaluate(x, &g); }
+
+  // The energy along x0 + t·d for the line searches (detail::LineFunction). With only bending as
+  // penalty (the default) the trials are cheap: the sample displacements are linear in t, u0 + t·ud
+  // (one synthesis of d per line instead of one per trial), and the bending energy is a quadratic
+  // form, E_b(x0) + t ∇E_b(x0)·d + t² E_b(d) (one bending evaluation of d instead of one per trial).
+  // u0 and ∇E_b(x0) come from the gradient evaluation at x0 when there was one (x0 bitwise equal to
+  // its point): the optimisers take the gradient at the accepted trial, whose u_t is kept. Equal to
+  // value(x0 + t·d) up to rounding; with other penalties every trial is value(x0 + t·d).
+  void line_begin(const std::vector<double>& x0, const std::vector<double>& d) {
+    line_x0_ = x0;
+    line_d_ = d;
+    closed_form_ = p_.closed_form_line_trials && p_.linear_elastic == 0 && p_.log_jacobian == 0 && !data_only_;
+    if (!closed_form_) return;
+    const bool at_gradient = same_bits(grad_x_, x0);
+    const std::size_t ns = L_.samples.voxel.size();
+    if (at_gradient && u_grad_.size() == ns) {
+      u0_.swap(u_grad_);
+    } else {
+      to_coeffs(x0, c_);
+      detail::synthesize_at(L_.tables, c_, {0, 0, 0}, L_.samples.voxel, u0_);
+    }
+    u_grad_.clear();
+    to_coeffs(d, cd_);
+    detail::synthesize_at(L_.tables, cd_, {0, 0, 0}, L_.samples.voxel, ud_);
+    if (bending_ > 0) {
+      if (!(at_gradient && gb_valid_)) {
+        to_coeffs(x0, c_);
+        gb_.assign(c_.size(), Eigen::Vector3d::Zero());
+        be_grad_ = bending_energy(ops_, c_, &gb_);
+        gb_valid_ = true;
+        grad_x_ = x0;
+      }
+      line_be0_ = be_grad_;
+      line_be1_ = 0;
+      for (std::size_t q = 0; q < gb_.size(); ++q) line_be1_ += gb_[q].dot(cd_[q]);
+      line_be2_ = bending_energy(ops_, cd_, nullptr);
+    }
+  }
+  double line_value(double t) {
+    const std::size_t n = line_x0_.size();
+    trial_.resize(n);
+    for (std::size_t i = 0; i < n; ++i) trial_[i] = line_x0_[i] + t * line_d_[i];  // the optimisers' own expression
+    if (!closed_form_) return value(trial_);
+    const std::size_t ns = L_.samples.voxel.size();
+    u_t_.resize(ns);
+    pos_.resize(ns);
+#pragma omp parallel for schedule(static)
+    for (std::ptrdiff_t s = 0; s < static_cast<std::ptrdiff_t>(ns); ++s) {
+      u_t_[s] = u0_[s] + t * ud_[s];
+      pos_[s] = L_.base[s] + L_.R * u_t_[s].cast<float>();
+    }
+    last_metric = metric_.evaluate(L_.samples, pos_, nullptr, nullptr);
+    double e = data_scale_ * last_metric.value;
+    if (!std::isfinite(e)) return e;
+    if (bending_ > 0) {
+      last_be = line_be0_ + t * line_be1_ + t * t * line_be2_;
+      e += bending_ * last_be;
+    }
+    keep_snapshot(e, trial_).u.swap(u_t_);
+    return e;
+  }
   // RMS over control points of the length of the (scaled) data term's gradient at x (per mm).
   double data_gradient_rms(const std::vector<double>& x) {
     std::vector<double> g;
@@ -233,28 +294,42 @@ class LevelEnergy {
     std::vector<double> x;
     std::vector<std::int64_t> joint;
     std::vector<Eigen::Vector3f> pos;
+    std::vector<Eigen::Vector3d> u;  // a line trial's sample displacements (empty otherwise)
   };
   Snapshot lowest_, last_;  // since the last gradient evaluation: the lowest energy, the last one
+
+  // Bitwise: −0 and +0 differ, NaN matches itself.
+  static bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
+    return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
+  }
+  // Keeps the value evaluation just made (positions in pos_, the metric's joint histogram).
+  Snapshot& keep_snapshot(double e, const std::vector<double>& x) {
+    Snapshot& keep = (!lowest_.valid || e < lowest_.e) ? lowest_ : last_;
+    if (&keep == &lowest_) last_.valid = false;  // the last evaluation is the lowest one
+    keep.valid = true;
+    keep.e = e;
+    keep.x = x;
+    keep.joint = metric_.last_joint();
+    keep.pos.swap(pos_);
+    keep.u.clear();
+    return keep;
+  }
 
   double evaluate(const std::vector<double>& x, std::vector<double>* grad) {
     if (!grad) {
       const double e = evaluate_at(x, nullptr, nullptr);
       if (!std::isfinite(e)) return e;
-      Snapshot& keep = (!lowest_.valid || e < lowest_.e) ? lowest_ : last_;
-      if (&keep == &lowest_) last_.valid = false;  // the last evaluation is the lowest one
-      keep.valid = true;
-      keep.e = e;
-      keep.x = x;
-      keep.joint = metric_.last_joint();
-      keep.pos.swap(pos_);
+      keep_snapshot(e, x);
       return e;
     }
-    const Snapshot* hit = nullptr;
-    for (const Snapshot* sn : {&lowest_, &last_})  // bitwise: −0 and +0 differ, NaN matches itself
-      if (!hit && sn->valid && sn->x.size() == x.size() &&
-          std::memcmp(sn->x.data(), x.data(), x.size() * sizeof(double)) == 0)
-        hit = sn;
+    Snapshot* hit = nullptr;
+    for (Snapshot* sn : {&lowest_, &last_})
+      if (!hit && sn->valid && same_bits(sn->x, x)) hit = sn;
     const double e = evaluate_at(x, grad, hit);
+    // What a line starting here can reuse: the trial's sample displacements, the bending gradient.
+    grad_x_ = x;
+    u_grad_.clear();
+    if (hit) u_grad_.swap(hit->u);
     lowest_.valid = last_.valid = false;
     return e;
   }
@@ -296,11 +371,14 @@ class LevelEnergy {
       return e;
     }
     if (bending_ > 0) {
-      std::vector<Eigen::Vector3d> gb(grad ? c_.size() : 0, Eigen::Vector3d::Zero());
-      last_be = bending_energy(ops_, c_, grad ? &gb : nullptr);
+      if (grad) gb_.assign(c_.size(), Eigen::Vector3d::Zero());
+      last_be = bending_energy(ops_, c_, grad ? &gb_ : nullptr);
       e += bending_ * last_be;
-      if (grad)
-        for (std::size_t q = 0; q < gc.size(); ++q) gc[q] += bending_ * gb[q];
+      if (grad) {
+        for (std::size_t q = 0; q < gc.size(); ++q) gc[q] += bending_ * gb_[q];
+        be_grad_ = last_be;
+      }
+      gb_valid_ = grad != nullptr;  // ∇E_b at the gradient evaluation's x (grad_x_)
     }
     if (p_.linear_elastic > 0) {
       std::vector<Eigen::Vector3d> gl(grad ? c_.size() : 0, Eigen::Vector3d::Zero());
@@ -372,6 +450,13 @@ class LevelEnergy {
   bool data_only_ = false;
   std::vector<Eigen::Vector3d> c_, u_, force_;
   std::vector<Eigen::Vector3f> pos_, sg_;
+  // The line (line_begin): its start and direction, u0 and ud at the samples, the bending energy's
+  // coefficients; what the last gradient evaluation leaves for it (at grad_x_).
+  bool closed_form_ = false;
+  std::vector<double> line_x0_, line_d_, trial_, grad_x_;
+  std::vector<Eigen::Vector3d> cd_, u0_, ud_, u_t_, u_grad_, gb_;
+  double line_be0_ = 0, line_be1_ = 0, line_be2_ = 0, be_grad_ = 0;
+  bool gb_valid_ = false;
 };
 
 // det J on the level grid; returns min and count of det ≤ 0.
@@ -716,9 +801,12 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     auto minimise = [&](LevelEnergy& en, const std::function<void(int, double)>& progress_step) {
       const auto value = [&](const std::vector<double>& z) { return en.value(z); };
       const auto value_grad = [&](const std::vector<double>& z, std::vector<double>& g) { return en.value_grad(z, g); };
+      detail::LineFunction line;
+      line.begin = [&](const std::vector<double>& x0, const std::vector<double>& d) { en.line_begin(x0, d); };
+      line.value = [&](double t) { return en.line_value(t); };
       return p.optimiser == FfdOptimiser::LBFGS
-                 ? detail::minimise_lbfgs(x, value, value_grad, cg, p.lbfgs_memory, progress_step)
-                 : detail::minimise_cg(x, value, value_grad, cg, progress_step);
+                 ? detail::minimise_lbfgs(x, value, value_grad, cg, p.lbfgs_memory, progress_step, line)
+                 : detail::minimise_cg(x, value, value_grad, cg, progress_step, line);
     };
     // Continuation in the bending weight: first minimise with bending_continuation × the level's
     // weight, then with the weight itself (from the stiff stage's end).

@@ -148,6 +148,11 @@ struct FfdParams {
   // seeds 1-5, 4 took the mono-modal median from 0.203 to 0.180 mm at an unchanged multi-modal
   // median, not the goal's 0.178, at 1.4x the CPU (docs/register.md, session 5).
   double bending_continuation = 1;
+  // Session 9: line-search trials along x0 + t·d in closed form when bending is the only penalty
+  // (sample displacements u0 + t·ud, the bending energy as the quadratic in t it is; equal to a
+  // from-scratch evaluation up to rounding; 0.684 mm phantom: -4 % CPU, the same field to the
+  // float bit). false evaluates every trial from scratch: a verification switch, not a trade-off.
+  bool closed_form_line_trials = true;
 };
 
 struct FfdResult {
