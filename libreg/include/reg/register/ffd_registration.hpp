@@ -64,7 +64,10 @@ struct FfdParams {
   // 7; 6.84 mm at 1.368 mm took seeds 1-5 from 0.181 / 0.242 to 0.119 / 0.227 mm, docs/register.md).
   double spacing_mm = 0;
   int levels = 3;                // pyramid levels; coarsest lattice spacing = spacing·2^(levels−1)
-  int bins = 64;                 // NMI histogram bins (plus 5 padding bins for the Parzen window)
+  // NMI histogram bins (plus 5 padding bins for the Parzen window). Session 9: 128 stalls the coarse
+  // levels on the phantom pairs at 2 and 0.684 mm (RMSE ~2 mm, reported converged; 96 at 0.684 mm
+  // mono): stay at 32-96 (docs/register.md).
+  int bins = 64;
   // Sampling of the moving image (similarity_metric.hpp). Cubic took the phantom from 0.142 to
   // 0.072 mm mono-modal and from 0.265 to 0.156 mm multi-modal (docs/register.md).
   MovingInterpolation interpolation = MovingInterpolation::Cubic;
