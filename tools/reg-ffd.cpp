@@ -61,6 +61,10 @@ int main(int argc, char** argv) {
   tool.app.add_option("--max-samples-per-control-point", p.max_samples_per_control_point,
                       "Second cap: samples per control point of the level's lattice (0: none)")
       ->capture_default_str();
+  tool.app.add_option("--coarse-bins", p.coarse_bins,
+                      "NMI bins of the levels before the finest (at most --bins; many bins stall coarse levels)")
+      ->capture_default_str()
+      ->check(CLI::Range(8, 1024));
   tool.app.add_flag("--no-folding-correction", no_folding, "Report folding but do not correct it");
   tool.app.add_option("--image-levels", p.image_levels,
                       "Image pyramid levels (<= --levels; the coarsest lattice levels share the coarsest image; 0: = --levels)")

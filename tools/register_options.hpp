@@ -22,7 +22,7 @@ struct SimilarityOptions {
                    "Moving-image sampling in the metric: cubic (B-spline, smooth gradient) | linear (cheaper)")
         ->capture_default_str()
         ->check(CLI::IsMember({"cubic", "linear"}));
-    app.add_option("--bins", p.bins, "NMI histogram bins (FFD: above ~96 the coarse levels can stall; docs/register.md)")->capture_default_str()->check(CLI::Range(8, 1024));
+    app.add_option("--bins", p.bins, "NMI histogram bins (FFD: of the finest level; see --coarse-bins)")->capture_default_str()->check(CLI::Range(8, 1024));
     app.add_option("--clip-percentiles", clip,
                    "Intensity range of each image: its LOW and HIGH percentiles (values outside are clipped; "
                    "default 1 99; 0 100: no clipping)")

@@ -98,6 +98,20 @@ TEST(FfdPhantom, RecoversTheKnownWarpInsideTheBreast) {
   EXPECT_EQ(r.report.details["folded_fraction"].get<double>(), 0);
 }
 
+// Many bins (session 9): 128 at every level stalled the coarse levels on this pair (1.99 mm, reported
+// converged); with the coarse levels at coarse_bins (64) it recovers like the default (measured
+// 0.230 mm; 256 bins: 0.218).
+TEST(FfdPhantom, ManyBinsAtTheFinestLevelStillRecoverTheWarp) {
+  const auto& f = fixture();
+  FfdParams p;
+  p.bins = 128;
+  const auto r = FfdRegistration(p).run(f.warped.image, f.phantom.image, null_progress());
+  const FieldError e = breast_error(r.transform, f.warped);
+  std::printf("mono-modal, 128 bins: RMSE %.3f mm\n", e.rmse);
+  EXPECT_LE(e.rmse, 0.3);
+  EXPECT_EQ(r.report.details["levels"][0]["bins"], 64);
+}
+
 // Issue 4: the multi-modal RMSE within 1.5x of the mono-modal one. Measured (defaults, this
 // pair): 0.277 vs 0.214 mm, 1.30x; phantom seeds 2 and 3 (bench-ffd prepare --seed): 1.35x and
 // 1.79x — the ratio is met on the acceptance pair (seed 1), not on every seed (docs/register.md).

@@ -641,6 +641,35 @@ TEST(FfdRegistration, ClosedFormLineTrialsFollowTheFromScratchPath) {
       }
 }
 
+// The levels before the finest use min(bins, coarse_bins) bins (session 9): a 2-level run with 128 /
+// 32 bins has the coarse level of an all-32-bin run (intensities scaled to its bin units: equal up to
+// the rounding of that scaling), reports each level's count, and the default (64 / 64) is one count.
+TEST(FfdRegistration, CoarseLevelsUseTheCoarseBinCount) {
+  FfdCase c(24, {2, 2, 2.5}, true);
+  FfdParams p;
+  p.spacing_mm = 8;
+  p.levels = 2;
+  p.max_iterations = 20;
+  p.bins = 128;
+  p.coarse_bins = 32;
+  FfdParams q = p;
+  q.bins = 32;
+  const auto a = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+  const auto b = FfdRegistration(q).run(c.fixed, c.moving, null_progress());
+  const auto &la = a.report.details["levels"], &lb = b.report.details["levels"];
+  EXPECT_EQ(la[0]["bins"], 32);
+  EXPECT_EQ(la[1]["bins"], 128);
+  EXPECT_EQ(lb[1]["bins"], 32);
+  EXPECT_EQ(la[0]["iterations"], lb[0]["iterations"]);
+  EXPECT_NEAR(la[0]["nmi_after"].get<double>(), lb[0]["nmi_after"].get<double>(), 1e-6);
+  EXPECT_NE(la[1]["nmi_after"].get<double>(), lb[1]["nmi_after"].get<double>());  // the finest level: 128 bins
+  const auto d = FfdRegistration(FfdParams{}).run(c.fixed, c.moving, null_progress());
+  for (const auto& l : d.report.details["levels"]) EXPECT_EQ(l["bins"], 64);
+  FfdParams bad;
+  bad.coarse_bins = 4;
+  EXPECT_THROW(FfdRegistration(bad).run(c.fixed, c.moving, null_progress()), Error);
+}
+
 TEST(FfdRegistration, ResultsDoNotDependOnTheThreadCount) {
   FfdCase c(32, {2, 2, 2}, true);
   FfdParams p;

@@ -697,6 +697,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   require(p.bending >= 0 && p.linear_elastic >= 0 && p.log_jacobian >= 0, "ffd: penalty weights must be >= 0");
   require(p.metric_weight > 0 && std::isfinite(p.metric_weight), "ffd: metric_weight must be positive");
   require(p.lbfgs_memory >= 1, "ffd: lbfgs_memory must be >= 1");
+  require(p.coarse_bins >= 8 && p.coarse_bins <= 1024, "ffd: coarse_bins must be in 8..1024");
   require(p.bending_continuation >= 1 && std::isfinite(p.bending_continuation), "ffd: bending_continuation must be >= 1");
   detail::PairSetup setup = detail::PairSetup::from(p);
   if (p.image_levels > 0) setup.levels = std::min(p.levels, p.image_levels);
@@ -709,7 +710,6 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   const int shared = p.levels - setup.levels;
   const int levels = pair.levels + shared;
   auto img = [&](int l) { return static_cast<std::size_t>(std::max(0, l - shared)); };
-  const detail::Metric& metric = pair.metric;
   const bool nmi = p.metric == SimilarityMetric::NMI;
   const FfdOverlap overlap = ffd_resolve_overlap(p.overlap, fixed_in.geometry, moving_in.geometry);
 
@@ -747,6 +747,17 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     // Sub-voxel jitter (sample_jitter): offsets in fixed index units, fixed values interpolated.
     const std::vector<Eigen::Vector3d> jitter =
         detail::jitter_samples(L.samples, F, p.sample_jitter, static_cast<std::uint64_t>(l));
+    // The level's histogram: coarse levels at most coarse_bins (intensities scaled from bin units of
+    // `bins` to the level's; the cubic coefficients scale with the image, the prefilter being linear).
+    const int level_bins = nmi && l < levels - 1 ? std::min(p.bins, p.coarse_bins) : p.bins;
+    std::optional<detail::Metric> coarse_metric;
+    if (level_bins != p.bins) {
+      const float k = static_cast<float>(level_bins - 1) / static_cast<float>(p.bins - 1);
+      for (float& v : L.samples.fixed) v *= k;
+      for (float& v : L.samples.moving.voxels) v *= k;
+      coarse_metric.emplace(detail::MetricKind::NMI, level_bins);
+    }
+    const detail::Metric& metric = coarse_metric ? *coarse_metric : pair.metric;
     const Eigen::Matrix3d index_to_world = F.geometry.direction * F.geometry.spacing.asDiagonal();
     L.base.resize(ns);
     const int nx = F.nx(), ny = F.ny();
@@ -845,6 +856,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     lj.update({{"voxel_mm", {F.geometry.spacing[0], F.geometry.spacing[1], F.geometry.spacing[2]}},
                {"control_spacing_mm", transform.lattice().spacing[0]},
                {"control_points", transform.lattice().voxel_count()},
+               {"bins", nmi ? level_bins : 0},
                // Where the level sat on the sampling trade (max_samples, max_samples_per_control_point).
                {"samples_per_control_point",
                 static_cast<double>(ns_all) / static_cast<double>(std::max<std::size_t>(1, transform.lattice().voxel_count()))},
@@ -895,6 +907,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"overlap_applied", ffd_overlap_name(overlap)},
                  {"overlap_margin", p.overlap_margin},
                  {"bins", p.bins},
+                 {"coarse_bins", p.coarse_bins},
                  {"clip_percentiles", {p.clip_low_percentile, p.clip_high_percentile}},
                  {"interpolation", interpolation_name(p.interpolation)},
                  {"bending", p.bending},

@@ -64,10 +64,15 @@ struct FfdParams {
   // 7; 6.84 mm at 1.368 mm took seeds 1-5 from 0.181 / 0.242 to 0.119 / 0.227 mm, docs/register.md).
   double spacing_mm = 0;
   int levels = 3;                // pyramid levels; coarsest lattice spacing = spacing·2^(levels−1)
-  // NMI histogram bins (plus 5 padding bins for the Parzen window). Session 9: 128 stalls the coarse
-  // levels on the phantom pairs at 2 and 0.684 mm (RMSE ~2 mm, reported converged; 96 at 0.684 mm
-  // mono): stay at 32-96 (docs/register.md).
+  // NMI histogram bins of the finest level (plus 5 padding bins for the Parzen window); the coarser
+  // levels use min(bins, coarse_bins) (session 9). Why: with 128 bins at every level the coarse
+  // levels stalled on the phantom pairs at 2 and 0.684 mm (RMSE ~2 mm, reported converged, although
+  // the truth scores the higher NMI): a finer histogram's NMI is rougher where the field is still
+  // far off. A level with fewer bins sees both images' intensities scaled to its bin units. With
+  // 64 / 64 every level has 64 (the behaviour before); 128 / 64 recovers those pairs (0.684 mm mono
+  // 0.101 mm, as 64 bins).
   int bins = 64;
+  int coarse_bins = 64;
   // Sampling of the moving image (similarity_metric.hpp). Cubic took the phantom from 0.142 to
   // 0.072 mm mono-modal and from 0.265 to 0.156 mm multi-modal (docs/register.md).
   MovingInterpolation interpolation = MovingInterpolation::Cubic;
