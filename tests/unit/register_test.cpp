@@ -448,6 +448,15 @@ struct FfdCase {
   }
 };
 
+// The small two-level FFD of the session-9 tests: 8 mm final spacing, max_iterations at the finest level.
+FfdParams two_level_ffd(int max_iterations) {
+  FfdParams p;
+  p.spacing_mm = 8;
+  p.levels = 2;
+  p.max_iterations = max_iterations;
+  return p;
+}
+
 // The same registration on 1 and on 3 OpenMP threads (its results must not depend on the count).
 std::pair<FfdResult, FfdResult> run_on_one_and_three_threads(const FfdParams& p, const ImageF& fixed,
                                                              const ImageF& moving) {
@@ -585,10 +594,7 @@ TEST(FfdRegistration, ReportedJacobianStatisticsAreThoseOfTheFinalTransform) {
       for (int i = 0; i < c.g.size[0] / 2 + 4; ++i) half.at(i, j, k) = 1;
   DisplacementField shift(c.g, Eigen::Vector3f(0.3f, -0.2f, 0.1f));
   const TransformPtr field_init = std::make_shared<FieldTransform>(shift);
-  FfdParams p;
-  p.spacing_mm = 8;
-  p.levels = 2;
-  p.max_iterations = 20;
+  const FfdParams p = two_level_ffd(20);
   for (int variant = 0; variant < 3; ++variant) {
     FfdRegistration ffd(p);
     if (variant == 1) ffd.fixed_mask(half);
@@ -616,10 +622,7 @@ TEST(FfdRegistration, ClosedFormLineTrialsFollowTheFromScratchPath) {
     for (const FfdOptimiser opt : {FfdOptimiser::CG, FfdOptimiser::LBFGS})
       for (const double elastic : {0.0, 0.05}) {
         FfdCase c(24, {2, 2, 2.5}, multimodal);
-        FfdParams p;
-        p.spacing_mm = 8;
-        p.levels = 2;
-        p.max_iterations = 25;
+        FfdParams p = two_level_ffd(25);
         p.optimiser = opt;
         p.linear_elastic = elastic;
         FfdParams q = p;
@@ -646,10 +649,7 @@ TEST(FfdRegistration, ClosedFormLineTrialsFollowTheFromScratchPath) {
 // the rounding of that scaling), reports each level's count, and the default (64 / 64) is one count.
 TEST(FfdRegistration, CoarseLevelsUseTheCoarseBinCount) {
   FfdCase c(24, {2, 2, 2.5}, true);
-  FfdParams p;
-  p.spacing_mm = 8;
-  p.levels = 2;
-  p.max_iterations = 20;
+  FfdParams p = two_level_ffd(20);
   p.bins = 128;
   p.coarse_bins = 32;
   FfdParams q = p;

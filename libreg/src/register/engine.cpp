@@ -270,6 +270,30 @@ void analyze_yz(const LatticeTables& t, std::array<int, 3> order, std::vector<Ei
     for (int j = 0; j < N1; ++j) analyze_row(t, order, j, k, B.data() + static_cast<std::size_t>(L0) * (j + static_cast<std::size_t>(N1) * k), A);
   analyze_z(t, order, c);
 }
+// Calls f(j, k, first, last, row) for every image row (j, k) that holds samples: voxels[first, last)
+// of the ascending `voxels`, in order. The slabs k are split over the OpenMP threads (a row's work
+// stays on one thread); row is a per-thread scratch of L0 vectors.
+template <class F>
+void for_each_sample_row(const LatticeTables& t, const std::vector<int>& voxels, F&& f) {
+  const int L0 = t.lattice_size[0];
+  const int N0 = t.image_size[0], N1 = t.image_size[1], N2 = t.image_size[2];
+  const std::ptrdiff_t slab = static_cast<std::ptrdiff_t>(N0) * N1;
+#pragma omp parallel
+  {
+    std::vector<Eigen::Vector3d> row(static_cast<std::size_t>(L0));
+#pragma omp for schedule(static)
+    for (int k = 0; k < N2; ++k) {
+      auto s = static_cast<std::size_t>(std::lower_bound(voxels.begin(), voxels.end(), k * slab) - voxels.begin());
+      while (s < voxels.size() && voxels[s] < (k + 1) * slab) {
+        const int jk = voxels[s] / N0;
+        std::size_t e = s;
+        while (e < voxels.size() && voxels[e] / N0 == jk) ++e;
+        f(jk - N1 * k, k, s, e, row.data());
+        s = e;
+      }
+    }
+  }
+}
 }  // namespace
 
 void synthesize(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c, std::array<int, 3> order,
@@ -294,7 +318,7 @@ void synthesize(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c, s
 void synthesize_at(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c, std::array<int, 3> order,
                    const std::vector<int>& voxels, std::vector<Eigen::Vector3d>& out) {
   const int L0 = t.lattice_size[0];
-  const int N0 = t.image_size[0], N1 = t.image_size[1], N2 = t.image_size[2];
+  const int N0 = t.image_size[0];
   const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(voxels.size());
   out.resize(voxels.size());
   auto x_pass = [&](const Eigen::Vector3d* row, int i) {
@@ -314,20 +338,10 @@ void synthesize_at(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c
   // Ascending voxels: the y pass only for the image rows that hold samples, one row at a time (the
   // dense pass's arithmetic, bit-identical; at fine levels its L0 x N1 x N2 buffer outgrew the caches).
   const std::vector<Eigen::Vector3d>& A = synthesize_z(t, c, order);
-  const std::ptrdiff_t slab = static_cast<std::ptrdiff_t>(N0) * N1;
-#pragma omp parallel
-  {
-    std::vector<Eigen::Vector3d> row(static_cast<std::size_t>(L0));
-#pragma omp for schedule(static)
-    for (int k = 0; k < N2; ++k) {
-      auto s = static_cast<std::size_t>(std::lower_bound(voxels.begin(), voxels.end(), k * slab) - voxels.begin());
-      while (s < voxels.size() && voxels[s] < (k + 1) * slab) {
-        const int jk = voxels[s] / N0;
-        synthesize_row(t, A, order, jk - N1 * k, k, row.data());
-        for (; s < voxels.size() && voxels[s] / N0 == jk; ++s) out[s] = x_pass(row.data(), voxels[s] % N0);
-      }
-    }
-  }
+  for_each_sample_row(t, voxels, [&](int j, int k, std::size_t first, std::size_t last, Eigen::Vector3d* row) {
+    synthesize_row(t, A, order, j, k, row);
+    for (std::size_t s = first; s < last; ++s) out[s] = x_pass(row, voxels[s] % N0);
+  });
 }
 
 void for_each_value(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c,
@@ -398,33 +412,23 @@ bool analyze_at(const LatticeTables& t, const std::vector<int>& voxels, const st
   if (!std::is_sorted(voxels.begin(), voxels.end()) || std::adjacent_find(voxels.begin(), voxels.end()) != voxels.end())
     return false;
   const int L0 = t.lattice_size[0], L1 = t.lattice_size[1];
-  const int N0 = t.image_size[0], N1 = t.image_size[1], N2 = t.image_size[2];
+  const int N0 = t.image_size[0], N2 = t.image_size[2];
   std::vector<Eigen::Vector3d>& A = scratch(0);
   A.assign(static_cast<std::size_t>(L0) * L1 * N2, Eigen::Vector3d::Zero());
-  const std::ptrdiff_t slab = static_cast<std::ptrdiff_t>(N0) * N1;
   // Row by row: the x pass of one image row's samples (ascending: the dense pass's order of the
   // non-zero terms), then its y pass into A. Rows without samples add only zeros to A, which change
   // no sum (A holds no −0: it starts at +0 and a sum that cancels rounds to +0): skipped.
   // Bit-identical to analyze() of the dense image, without its L0 x N1 x N2 buffer.
-#pragma omp parallel
-  {
-    std::vector<Eigen::Vector3d> row(static_cast<std::size_t>(L0));
-#pragma omp for schedule(static)
-    for (int k = 0; k < N2; ++k) {
-      auto s = static_cast<std::size_t>(std::lower_bound(voxels.begin(), voxels.end(), k * slab) - voxels.begin());
-      while (s < voxels.size() && voxels[s] < (k + 1) * slab) {
-        const int jk = voxels[s] / N0;
-        std::fill(row.begin(), row.end(), Eigen::Vector3d::Zero());
-        for (; s < voxels.size() && voxels[s] / N0 == jk; ++s) {
-          const int i = voxels[s] % N0;
-          const auto& nx = t.axis[0].node[i];
-          const auto& wx = weights(t.axis[0], order[0], i);
-          for (int q = 0; q < 4; ++q) row[nx[q]] += wx[q] * values[s];
-        }
-        analyze_row(t, order, jk - N1 * k, k, row.data(), A);
-      }
+  for_each_sample_row(t, voxels, [&](int j, int k, std::size_t first, std::size_t last, Eigen::Vector3d* row) {
+    std::fill(row, row + L0, Eigen::Vector3d::Zero());
+    for (std::size_t s = first; s < last; ++s) {
+      const int i = voxels[s] % N0;
+      const auto& nx = t.axis[0].node[i];
+      const auto& wx = weights(t.axis[0], order[0], i);
+      for (int q = 0; q < 4; ++q) row[nx[q]] += wx[q] * values[s];
     }
-  }
+    analyze_row(t, order, j, k, row, A);
+  });
   analyze_z(t, order, c);
   return true;
 }
