@@ -129,7 +129,10 @@ TEST(FfdPhantom, MultiModalWithANonMonotonicRemap) {
   EXPECT_EQ(r.report.details["folded_fraction"].get<double>(), 0);
 }
 
-TEST(AffinePhantom, RecoversAKnownTwelveParameterAffine) {
+namespace {
+// The affine acceptance pair: the prone phantom image and its copy under a known 12-parameter affine
+// about the breast's mound; returns the RMSE over the breast of the registration with `params`.
+double affine_rmse(const AffineParams& params, int* iterations, double* seconds) {
   const auto& f = fixture();
   const ImageF& fixed = f.phantom.image;
   const BreastPhantomModel model(f.phantom.params);
@@ -143,7 +146,7 @@ TEST(AffinePhantom, RecoversAKnownTwelveParameterAffine) {
     for (int j = 0; j < fixed.ny(); ++j)
       for (int i = 0; i < fixed.nx(); ++i)
         moving.at(i, j, k) = static_cast<float>(cubic(inv.apply(fixed.geometry.voxel_world(i, j, k))));
-  const auto r = AffineRegistration().run(fixed, moving, null_progress());
+  const auto r = AffineRegistration(params).run(fixed, moving, null_progress());
   double ss = 0;
   std::size_t n = 0;
   for (int k = 0; k < fixed.nz(); ++k)
@@ -154,8 +157,28 @@ TEST(AffinePhantom, RecoversAKnownTwelveParameterAffine) {
         ss += (r.transform.apply(x) - truth.apply(x)).squaredNorm();
         ++n;
       }
-  const double rmse = std::sqrt(ss / n);
-  std::printf("affine: RMSE %.4f mm over the breast in %.1f s (%d iterations)\n", rmse, r.report.seconds,
-              r.report.iterations);
+  *iterations = r.report.iterations;
+  *seconds = r.report.seconds;
+  return std::sqrt(ss / n);
+}
+}  // namespace
+
+TEST(AffinePhantom, RecoversAKnownTwelveParameterAffine) {
+  int iterations = 0;
+  double seconds = 0;
+  const double rmse = affine_rmse(AffineParams{}, &iterations, &seconds);
+  std::printf("affine: RMSE %.4f mm over the breast in %.1f s (%d iterations)\n", rmse, seconds, iterations);
+  EXPECT_LE(rmse, 0.1);
+}
+
+// Many bins (session 9): 256 at every level still recover the known affine (measured 0.025 mm; the FFD
+// needed coarse-to-fine bins on the deformed pairs, the affine does not on this one).
+TEST(AffinePhantom, ManyBinsStillRecoverTheAffine) {
+  AffineParams p;
+  p.bins = 256;
+  int iterations = 0;
+  double seconds = 0;
+  const double rmse = affine_rmse(p, &iterations, &seconds);
+  std::printf("affine, 256 bins: RMSE %.4f mm (%d iterations)\n", rmse, iterations);
   EXPECT_LE(rmse, 0.1);
 }
