@@ -176,8 +176,6 @@ std::vector<Eigen::Vector3d>& scratch(int which) {
   return buffers[which];
 }
 
-// The z and y passes of the synthesis: B(a, j, k) = Σ_b,c B_b(j) B_c(k) coeffs(a, b, c), rows of L0,
-// into scratch(into) (1 … 3; scratch(0) holds the z pass).
 // The z pass of the synthesis: A(a, b, k) = Σ_c B_c(k) coeffs(a, b, c), into scratch(0).
 const std::vector<Eigen::Vector3d>& synthesize_z(const LatticeTables& t, const std::vector<Eigen::Vector3d>& c,
                                                  std::array<int, 3> order) {
@@ -270,6 +268,7 @@ void analyze_yz(const LatticeTables& t, std::array<int, 3> order, std::vector<Ei
     for (int j = 0; j < N1; ++j) analyze_row(t, order, j, k, B.data() + static_cast<std::size_t>(L0) * (j + static_cast<std::size_t>(N1) * k), A);
   analyze_z(t, order, c);
 }
+
 // Calls f(j, k, first, last, row) for every image row (j, k) that holds samples: voxels[first, last)
 // of the ascending `voxels`, in order. The slabs k are split over the OpenMP threads (a row's work
 // stays on one thread); row is a per-thread scratch of L0 vectors.
