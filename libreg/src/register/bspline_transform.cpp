@@ -84,10 +84,14 @@ Eigen::Vector3d BSplineTransform::displacement(const Eigen::Vector3d& world) con
   return u;
 }
 
-DisplacementField BSplineTransform::rasterise(const Geometry& grid) const {
+bool BSplineTransform::separable_on(const Geometry& grid) const {
   const bool aligned = (grid.direction - lattice_.direction).cwiseAbs().maxCoeff() < 1e-6;
+  return aligned && (!initial_ || dynamic_cast<const AffineTransform*>(initial_.get()));
+}
+
+DisplacementField BSplineTransform::rasterise(const Geometry& grid) const {
+  if (!separable_on(grid) || coefficients_.empty()) return Transform::rasterise(grid);
   const auto* affine = dynamic_cast<const AffineTransform*>(initial_.get());
-  if (!aligned || (initial_ && !affine) || coefficients_.empty()) return Transform::rasterise(grid);
   DisplacementField u(grid, Eigen::Vector3f::Zero());
   const Eigen::Matrix4d A = affine ? affine->matrix() : Eigen::Matrix4d::Identity();
   const Eigen::Matrix3d L = A.topLeftCorner<3, 3>() - Eigen::Matrix3d::Identity();

@@ -937,9 +937,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
 
 ImageF ffd_jacobian_determinant(const BSplineTransform& t, const Geometry& grid) {
   ImageF det(grid);
-  const bool aligned = (grid.direction - t.lattice().direction).cwiseAbs().maxCoeff() < 1e-6;
-  const auto* affine = dynamic_cast<const AffineTransform*>(t.initial().get());
-  if (aligned && (affine || !t.initial())) {
+  if (t.separable_on(grid)) {
+    const auto* affine = dynamic_cast<const AffineTransform*>(t.initial().get());
     const LatticeTables tab = detail::make_tables(grid, t.lattice());
     const Eigen::Matrix3d J0 = affine ? Eigen::Matrix3d(affine->matrix().topLeftCorner<3, 3>()) : Eigen::Matrix3d::Identity();
     const Eigen::Matrix3d D = grid.direction;

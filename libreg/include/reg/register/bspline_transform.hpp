@@ -43,6 +43,9 @@ class BSplineTransform final : public Transform {
   // transform: separable passes (the 64-term sum per voxel as 4 + 4 + 4 terms, equal to
   // displacement() up to rounding; 4.2M voxels: 0.06 s instead of 0.3 s CPU); otherwise per voxel.
   DisplacementField rasterise(const Geometry& grid) const override;
+  // Whether `grid` allows the separable passes (rasterise, the FFD's det J): its axes are the
+  // lattice's and the initial transform is none or affine (a constant Jacobian).
+  bool separable_on(const Geometry& grid) const;
 
   // Exact B-spline subdivision onto a lattice of half the spacing (the same function).
   BSplineTransform refined() const;
