@@ -14,7 +14,9 @@
 # sessions 1-9 (--sample-gradient-weight 0; the default, 0.3, favours the fixed image's edges) and
 # regfem-edge1 the stronger edge weight 1 (better on same-grid pairs, worse on the 2 mm multi-offset one);
 # regfem-bins128 is reg-ffd with --bins 128 at the finest level (the coarse levels at --coarse-bins, 64;
-# 128 at every level stalled them, session 9).
+# 128 at every level stalled them, session 9); regfem-quick is reg-ffd --preset quick (32 samples per
+# control point, edge weight 1, the automatic spacing at least 2 slices; session 11: for images of a
+# million voxels and more, REPEATS runs like regfem).
 # The pairs (bench-ffd prepare --render analytic, the default): fixed and moving rendered from the
 # phantom's analytic anatomy like two acquisitions (own noise each; the multi-modal moving image
 # in a second contrast applied per partial-volume sub-sample). Secondary rows mono-resample /
@@ -146,8 +148,8 @@ for pair in ${PAIRS:-$pairs mono-resample multi-resample}; do
   render=analytic; case $pair in *-resample) render=resample ;; esac
   [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --seed "${SEED:-1}" --render $render $(case $pair in multi*) echo --multimodal ;; esac) \
     $(case $pair in *-offset) echo --moving-offset "$offset" ;; esac) ${PV_STEP:+--pv-step "$PV_STEP"}
-  tools="regfem regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-1m-cap32 regfem-bins128 regfem-linear elastix elastix-nmi $fine_peer plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
-  case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-drop elastix $fine_peer" ;; esac
+  tools="regfem regfem-quick regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-1m-cap32 regfem-bins128 regfem-linear elastix elastix-nmi $fine_peer plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
+  case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-quick regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-drop elastix $fine_peer" ;; esac
   if [ -n "${TOOLS:-}" ]; then
     kept=""; for tool in $tools; do case " $TOOLS " in *" $tool "*) kept="$kept $tool" ;; esac; done; tools="$kept"
   fi
@@ -158,7 +160,7 @@ for pair in ${PAIRS:-$pairs mono-resample multi-resample}; do
     for r in $(seq "$n"); do
       t0=$(now); cpu; c0=$CPU
       case $tool in
-        regfem|regfem-uniform|regfem-edge1|regfem-all|regfem-cap32|regfem-1m-cap32|regfem-bins128|regfem-linear|regfem-drop)
+        regfem|regfem-quick|regfem-uniform|regfem-edge1|regfem-all|regfem-cap32|regfem-1m-cap32|regfem-bins128|regfem-linear|regfem-drop)
           interp=cubic; [ $tool = regfem-linear ] && interp=linear
           overlap=auto; [ $tool = regfem-drop ] && overlap=drop
           samples=(); [ $tool = regfem-all ] && samples=(--max-samples 0)
@@ -167,6 +169,7 @@ for pair in ${PAIRS:-$pairs mono-resample multi-resample}; do
           [ $tool = regfem-bins128 ] && samples=(--bins 128)
           [ $tool = regfem-uniform ] && samples=(--sample-gradient-weight 0)
           [ $tool = regfem-edge1 ] && samples=(--sample-gradient-weight 1)
+          [ $tool = regfem-quick ] && samples=(--preset quick)
           "$bin/reg-ffd" --quiet --threads "$threads" --fixed "$d/fixed.nii.gz" --moving "$d/moving.nii.gz" \
             --interpolation $interp --overlap $overlap "${samples[@]}" --output-field "$d/${tool}_u.nii.gz" --report "$d/$tool.json" ;;
         elastix|elastix-nmi|elastix-5vox)
@@ -207,6 +210,13 @@ if [ "${SWEEP_ONLY:-0}" != 1 ]; then
       "wall $(ratio "$(col "$p" elastix 5)" "$(col "$p" regfem 5)")x," \
       "RMSE regfem/elastix $(ratio "$(col "$p" regfem 7)" "$(col "$p" elastix 7)")x" \
       "(elastix-nmi $(ratio "$(col "$p" regfem 7)" "$(col "$p" elastix-nmi 7)")x$([ -n "$fine_peer" ] && echo ", elastix-5vox $(ratio "$(col "$p" regfem 7)" "$(col "$p" elastix-5vox 7)")x"))" >> "$table"
+  done
+  for p in $pairs; do
+    [ -n "$(col "$p" regfem-quick 6)" ] || continue
+    echo "$p, --preset quick: CPU elastix/regfem $(ratio "$(col "$p" elastix 6)" "$(col "$p" regfem-quick 6)")x" \
+      "(elastix-nmi $(ratio "$(col "$p" elastix-nmi 6)" "$(col "$p" regfem-quick 6)")x)," \
+      "RMSE regfem/elastix $(ratio "$(col "$p" regfem-quick 7)" "$(col "$p" elastix 7)")x" \
+      "(elastix-nmi $(ratio "$(col "$p" regfem-quick 7)" "$(col "$p" elastix-nmi 7)")x)" >> "$table"
   done
   echo "multi / mono RMSE (regfem): $(ratio "$(col multi regfem 7)" "$(col mono regfem 7)")x" \
     "(resampled session-3 pair: $(ratio "$(col multi-resample regfem 7)" "$(col mono-resample regfem 7)")x)" >> "$table"

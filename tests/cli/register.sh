@@ -77,5 +77,25 @@ expect_fail "clip percentiles" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --mov
 "$PY" -c "import json; d = json.load(open('ffd3.json'))['registration']['details']; assert d['bins'] == 96 and d['coarse_bins'] == 40, d; assert [l['bins'] for l in d['levels']] == [40, 96], d['levels']; assert d['sample_gradient_weight'] == 2, d"
 expect_fail "coarse-bins" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --coarse-bins 4 --output-field bad.nii.gz
 "$PY" -c "import json; d = json.load(open('ffd2.json'))['registration']['details']; assert d['clip_percentiles'] == [0, 100], d['clip_percentiles']; assert d['overlap'] == 'auto' and d['overlap_applied'] == 'drop', d; assert d['max_samples_per_control_point'] == 4, d; assert d['sample_gradient_weight'] == 0.3, d; l = d['levels'][0]; assert l['samples_before_overlap'] <= 1.1 * 4 * l['control_points'], l"
+# --preset quick sets its three values where the options are not given; given ones win.
+"$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --output-field U4.nii.gz --levels 1 \
+  --max-iterations 2 --preset quick --report ffd4.json
+"$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --output-field U5.nii.gz --levels 1 \
+  --max-iterations 2 --preset quick --sample-gradient-weight 0.5 --max-samples-per-control-point 8 --spacing-floor 3 --report ffd5.json
+"$PY" - <<'PY'
+import json
+r = json.load(open('ffd4.json')); d = r['registration']['details']
+assert r['preset'] == 'quick', r['preset']
+assert d['max_samples_per_control_point'] == 32 and d['sample_gradient_weight'] == 1, d
+assert d['spacing_floor_coarsest_voxels'] == 2 and 'at least 2 coarsest' in d['spacing_rule'], d['spacing_rule']
+assert d['spacing_mm'] == 10, d['spacing_mm']          # 2 mm voxels: 5 voxels, under the 10 mm ceiling
+r = json.load(open('ffd5.json')); d = r['registration']['details']
+assert d['max_samples_per_control_point'] == 8 and d['sample_gradient_weight'] == 0.5, d
+assert d['spacing_floor_coarsest_voxels'] == 3 and d['spacing_mm'] == 10, d
+d = json.load(open('ffd2.json'))
+assert d['preset'] == 'default' and d['registration']['details']['spacing_floor_coarsest_voxels'] == 0, d
+PY
+expect_fail "preset" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --preset fast --output-field bad.nii.gz
+expect_fail "spacing-floor" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --spacing-floor -1 --output-field bad.nii.gz
 [ ! -e bad.nii.gz ] && [ ! -e bad.tfm ] || { echo "partial output left behind"; exit 1; }
 echo ok

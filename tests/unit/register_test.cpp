@@ -1121,6 +1121,17 @@ TEST(FfdRegistration, AutomaticSpacingIsFiveFinestVoxelsAndAtMostTenMm) {
   EXPECT_DOUBLE_EQ(ffd_final_spacing(p, g), 10);
   p.spacing_mm = 7;
   EXPECT_DOUBLE_EQ(ffd_final_spacing(p, g), 7);
+  // The floor in coarsest voxels (the quick preset's 2): binds on thick slices only, under the ceiling.
+  p.spacing_mm = 0;
+  p.spacing_floor_coarsest_voxels = 2;
+  g.spacing = {0.684, 0.684, 2.5};
+  EXPECT_DOUBLE_EQ(ffd_final_spacing(p, g), 5.0);
+  g.spacing = {1.368, 1.368, 2.5};
+  EXPECT_DOUBLE_EQ(ffd_final_spacing(p, g), 5 * 1.368);
+  g.spacing = {0.5, 0.5, 6};
+  EXPECT_DOUBLE_EQ(ffd_final_spacing(p, g), 10);
+  p.spacing_mm = 7;
+  EXPECT_DOUBLE_EQ(ffd_final_spacing(p, g), 7);
 
   FfdCase c(24, {1.5, 1.5, 3}, false);
   FfdParams q;
@@ -1130,6 +1141,34 @@ TEST(FfdRegistration, AutomaticSpacingIsFiveFinestVoxelsAndAtMostTenMm) {
   EXPECT_DOUBLE_EQ(r.report.details["spacing_mm"].get<double>(), 7.5);
   EXPECT_NE(r.report.details["spacing_rule"].get<std::string>().find("automatic"), std::string::npos);
   EXPECT_DOUBLE_EQ(r.report.details["levels"][0]["control_spacing_mm"].get<double>(), 7.5);
+  EXPECT_EQ(r.report.details["spacing_rule"].get<std::string>().find("at least"), std::string::npos);
+
+  // With the floor: 2 x 3 mm slices = 6 mm over 5 x 1.5 = 7.5 mm, so unchanged; 3 slices: 9 mm.
+  q.spacing_floor_coarsest_voxels = 3;
+  const auto r3 = FfdRegistration(q).run(c.fixed, c.moving, null_progress());
+  EXPECT_DOUBLE_EQ(r3.report.details["spacing_mm"].get<double>(), 9);
+  EXPECT_NE(r3.report.details["spacing_rule"].get<std::string>().find("at least 3 coarsest"), std::string::npos);
+  for (double bad : {-1.0, std::nan("")}) {
+    q.spacing_floor_coarsest_voxels = bad;
+    EXPECT_THROW(FfdRegistration(q).run(c.fixed, c.moving, null_progress()), Error);
+  }
+}
+
+// The presets: default is FfdParams{}; quick changes exactly its three values (the header's rationale).
+TEST(FfdRegistration, PresetsSetTheirValuesAndNamesRoundTrip) {
+  const FfdParams d = ffd_preset_params(FfdPreset::Default), q = ffd_preset_params(FfdPreset::Quick), ref{};
+  EXPECT_EQ(d.max_samples_per_control_point, ref.max_samples_per_control_point);
+  EXPECT_EQ(d.sample_gradient_weight, ref.sample_gradient_weight);
+  EXPECT_EQ(d.spacing_floor_coarsest_voxels, 0);
+  EXPECT_EQ(q.max_samples_per_control_point, 32);
+  EXPECT_EQ(q.sample_gradient_weight, 1);
+  EXPECT_EQ(q.spacing_floor_coarsest_voxels, 2);
+  EXPECT_EQ(q.max_samples, ref.max_samples);
+  EXPECT_EQ(q.bins, ref.bins);
+  EXPECT_EQ(q.levels, ref.levels);
+  EXPECT_EQ(q.spacing_mm, ref.spacing_mm);
+  for (FfdPreset p : {FfdPreset::Default, FfdPreset::Quick}) EXPECT_EQ(parse_ffd_preset(ffd_preset_name(p)), p);
+  EXPECT_THROW(parse_ffd_preset("fast"), Error);
 }
 
 // The bending energy at the nodes, analytically: coefficients sampled from u = (a x², b x z, 0)

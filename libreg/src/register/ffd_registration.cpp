@@ -7,6 +7,8 @@
 #include <cstring>
 #include <functional>
 #include <limits>
+#include <sstream>
+#include <string>
 
 #include "engine.hpp"
 #include "reg/core/error.hpp"
@@ -641,7 +643,40 @@ double ffd_bending_coarsest_weight(const FfdParams& p) {
 double ffd_final_spacing(const FfdParams& p, const Geometry& fixed) {
   if (p.spacing_mm != 0) return p.spacing_mm;
   constexpr double kVoxels = 5, kLargestAutomaticMm = 10;
-  return std::min(kLargestAutomaticMm, kVoxels * fixed.spacing.minCoeff());
+  const double floor = std::max(0.0, p.spacing_floor_coarsest_voxels) * fixed.spacing.maxCoeff();
+  return std::min(kLargestAutomaticMm, std::max(kVoxels * fixed.spacing.minCoeff(), floor));
+}
+
+namespace {
+// The report's spacing_rule: how ffd_final_spacing chose the spacing.
+std::string ffd_spacing_rule(const FfdParams& p) {
+  if (p.spacing_mm != 0) return "given";
+  std::string rule = "automatic: 5 finest fixed voxels";
+  if (p.spacing_floor_coarsest_voxels > 0) {
+    std::ostringstream floor;
+    floor << p.spacing_floor_coarsest_voxels;
+    rule += ", at least " + floor.str() + " coarsest";
+  }
+  return rule + ", at most 10 mm";
+}
+}  // namespace
+
+const char* ffd_preset_name(FfdPreset p) { return p == FfdPreset::Quick ? "quick" : "default"; }
+
+FfdPreset parse_ffd_preset(const std::string& name) {
+  if (name == "default") return FfdPreset::Default;
+  if (name == "quick") return FfdPreset::Quick;
+  fail("unknown FFD preset '" + name + "' (default, quick)");
+}
+
+FfdParams ffd_preset_params(FfdPreset preset) {
+  FfdParams p;
+  if (preset == FfdPreset::Quick) {
+    p.max_samples_per_control_point = 32;
+    p.sample_gradient_weight = 1;
+    p.spacing_floor_coarsest_voxels = 2;
+  }
+  return p;
 }
 
 double ffd_bending_energy(const BSplineTransform& transform, std::vector<Eigen::Vector3d>* gradient) {
@@ -687,6 +722,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   const bool normalise = ffd_normalises_metric(params_);
   p.finest_tolerance = ffd_finest_tolerance(params_);
   require(p.spacing_mm >= 0 && std::isfinite(p.spacing_mm), "ffd: --spacing must be positive (0: automatic)");
+  require(p.spacing_floor_coarsest_voxels >= 0 && std::isfinite(p.spacing_floor_coarsest_voxels),
+          "ffd: spacing_floor_coarsest_voxels must be >= 0 (0: none)");
   p.spacing_mm = ffd_final_spacing(params_, fixed_in.geometry);
   require(p.levels >= 1 && p.levels <= 8, "ffd: levels must be in 1..8");
   require(p.max_samples_per_control_point >= 0 && std::isfinite(p.max_samples_per_control_point),
@@ -902,7 +939,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   rep.details = {{"metric", metric_name(p.metric)},
                  {"levels", level_details},
                  {"spacing_mm", p.spacing_mm},
-                 {"spacing_rule", params_.spacing_mm == 0 ? "automatic: 5 finest fixed voxels, at most 10 mm" : "given"},
+                 {"spacing_rule", ffd_spacing_rule(params_)},
+                 {"spacing_floor_coarsest_voxels", p.spacing_floor_coarsest_voxels},
                  {"pyramid_levels", levels},
                  {"image_levels", pair.levels},
                  {"sample_jitter", p.sample_jitter},

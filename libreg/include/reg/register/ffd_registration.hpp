@@ -21,6 +21,7 @@
 // Results do not depend on the thread count (fixed-order chunked histograms and sums).
 #include <memory>
 #include <optional>
+#include <string>
 
 #include "reg/core/progress.hpp"
 #include "reg/core/report.hpp"
@@ -63,6 +64,12 @@ struct FfdParams {
   // axis and at most 10 mm (NiftyReg f3d's 5 voxels; 10 mm from 2 mm voxels up, as before session
   // 7; 6.84 mm at 1.368 mm took seeds 1-5 from 0.181 / 0.242 to 0.119 / 0.227 mm, docs/register.md).
   double spacing_mm = 0;
+  // A floor under the automatic spacing, in voxels of the fixed image's coarsest axis (0: none; the
+  // quick preset: 2). On thick-slice images 5 in-plane voxels are under two slices (0.684 x 0.684 x
+  // 2.5 mm: 3.42 mm, 1.4 slices), and the finest lattice is barely determined along the slices. The
+  // 10 mm ceiling still applies. No effect on a given spacing_mm, nor where 5 finest voxels already
+  // exceed the floor (1.368 and 2 mm voxels with 2.5 mm slices).
+  double spacing_floor_coarsest_voxels = 0;
   int levels = 3;                // pyramid levels; coarsest lattice spacing = spacing·2^(levels−1)
   // NMI histogram bins of the finest level (plus 5 padding bins for the Parzen window); the coarser
   // levels use min(bins, coarse_bins) (session 9). Why: with 128 bins at every level the coarse
@@ -172,6 +179,22 @@ struct FfdParams {
   bool closed_form_line_trials = true;
 };
 
+// Named settings along the speed-accuracy trade (session 11; docs/register.md). Default: FfdParams{}.
+// Quick: the coarse levels capped at 32 samples per control point, the edge-favouring draw at weight 1
+// (it keeps the edges the thinner sample sets would lose), and the automatic spacing at least 2 of the
+// coarsest voxel axis. Measured on the analytic phantom pairs against the default (medians over
+// seeds; mono ; multi mm, CPU): 0.684 x 0.684 x 2.5 mm (seeds 1-3) 0.086 ; 0.200 -> 0.085 ; 0.179 mm
+// at 40 % less CPU; 1.368 mm (seeds 1-5) 0.098 ; 0.195 -> 0.096 ; 0.194 mm at 26 % less CPU; 2 mm
+// (seeds 1-5; the caps hardly bind under ~0.5M voxels) no faster, 0.191 ; 0.278 -> 0.192 ; 0.293 mm,
+// and on the moving grid half a voxel off 0.213 ; 0.433 -> 0.205 ; 0.453 mm: a setting for images of
+// a million voxels and more. Below 32 samples per control point the multimodal coarse level fails
+// (16 at 0.684 mm: 1.5-1.8 mm on 2 of 3 seeds).
+enum class FfdPreset { Default, Quick };
+const char* ffd_preset_name(FfdPreset p);
+FfdPreset parse_ffd_preset(const std::string& name);  // "default" | "quick"; throws reg::Error otherwise
+// The FfdParams of a preset (Default: FfdParams{}).
+FfdParams ffd_preset_params(FfdPreset preset);
+
 struct FfdResult {
   BSplineTransform transform;
   Report report;                 // details: per level metric, iterations, time; Jacobian min, folded fraction
@@ -184,7 +207,8 @@ double ffd_bending_weight(const FfdParams& p);
 // The coarsest level's bending weight run() uses: p.bending_coarsest, or the default when < 0.
 double ffd_bending_coarsest_weight(const FfdParams& p);
 // The final control-point spacing run() uses for this fixed image (mm): p.spacing_mm, or the
-// automatic one when it is 0.
+// automatic one when it is 0: min(10, max(5 x the finest voxel axis, spacing_floor_coarsest_voxels x
+// the coarsest)).
 double ffd_final_spacing(const FfdParams& p, const Geometry& fixed);
 // The sample cap of a level whose lattice has this many control points: max_samples (0: none),
 // and max_samples_per_control_point x control_points (at least 16) where that is set and smaller.
