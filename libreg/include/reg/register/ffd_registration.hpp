@@ -116,8 +116,9 @@ struct FfdParams {
   // ones: at 0.684 x 0.684 x 2.5 mm the 13.7 mm level has 63 samples per point and 40 % of the CPU.
   // Measured there (seed 1, docs/register.md session 8; mono ; multi mm, CPU s): off 0.101 ; 0.214,
   // 10.4 ; 9.7 — 32: 0.105 ; 0.227, 7.2 ; 7.4 — 16: 0.102 ; 0.272 — 8 (with 1M samples at the
-  // finest level): the multimodal coarse level fails (1.98 mm). Off by default: a speed knob for
-  // mono-modal pairs on fine grids; below ~32 the multimodal joint histogram is too sparse.
+  // finest level): the multimodal coarse level fails (1.98 mm). Off by default; 32 in the quick preset
+  // (FfdPreset, with the edge weight 1 that keeps the edges a thin draw would lose); below ~32 the
+  // multimodal joint histogram is too sparse.
   double max_samples_per_control_point = 0;
   // Where a level is subsampled (a cap or sampling < 1), the draw favours edges: voxel v is kept
   // with probability ∝ 1 + W·|∇F(v)| / mean |∇F| (at most 1); 0 = the uniform draw of sessions 1–9.
