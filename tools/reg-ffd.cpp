@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
       "grid; the initial transform is not included).",
       "reg-ffd --fixed supine.nii.gz --moving sim_supine.nii.gz --init A.tfm --fixed-mask breast.nii.gz "
       "--output-field U.nii.gz --spacing 10 --levels 3 --report ffd.json");
+  regtool::Tool::keep_freed_memory();  // per-level image-sized buffers (tool.cpp)
   std::string fixed_path, moving_path, field_out, image_out, transform_out, init_path, mask_path;
   bool no_folding = false;
   std::string normalise = "off";

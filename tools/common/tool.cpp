@@ -16,26 +16,24 @@
 
 namespace regtool {
 
-namespace {
+Tool::Tool(std::string name, const std::string& description, const std::string& example)
+    : app(description + "\n\nExample:\n  " + example, name), name_(std::move(name)) {
+  app.add_option("--threads", threads_, "OpenMP threads (0: all cores)")->check(CLI::NonNegativeNumber);
+  app.add_flag("--quiet", quiet_, "No progress or notes on stderr");
+  app.add_option("--report", report_path_, "Write machine-readable figures (JSON) to this file");
+}
+
 // Image-sized buffers (tens to hundreds of MB) are above glibc's largest mmap threshold (32 MB), so
 // each is mapped afresh and every page of it faults again on first touch, and unmapped when freed.
-// A one-shot command-line run keeps its heap instead: freed blocks are reused without new faults
-// (reg-ffd on the 0.684 mm phantom pair: 3.5 % less CPU, 5 % less wall, the same peak memory and
-// the same bits). No effect under the sanitizers, whose allocator ignores mallopt.
-void keep_freed_memory() {
+// A one-shot run that allocates such buffers level after level keeps its heap instead: freed blocks
+// are reused without new faults (reg-ffd on the 0.684 mm phantom pair: 3.5 % less CPU, 5 % less
+// wall, the same peak memory and the same bits). No effect under the sanitizers, whose allocator
+// ignores mallopt. Opt-in per tool: measured on reg-ffd only.
+void Tool::keep_freed_memory() {
 #if defined(__GLIBC__)
   mallopt(M_MMAP_MAX, 0);
   mallopt(M_TRIM_THRESHOLD, INT_MAX);
 #endif
-}
-}  // namespace
-
-Tool::Tool(std::string name, const std::string& description, const std::string& example)
-    : app(description + "\n\nExample:\n  " + example, name), name_(std::move(name)) {
-  keep_freed_memory();
-  app.add_option("--threads", threads_, "OpenMP threads (0: all cores)")->check(CLI::NonNegativeNumber);
-  app.add_flag("--quiet", quiet_, "No progress or notes on stderr");
-  app.add_option("--report", report_path_, "Write machine-readable figures (JSON) to this file");
 }
 
 int Tool::run(int argc, char** argv, const std::function<void()>& body) {

@@ -30,6 +30,9 @@ class Tool {
   void report(const nlohmann::json& figures);      // written to --report FILE if given
   void note(const std::string& line);              // a line on stderr unless --quiet
   bool quiet() const { return quiet_; }
+  // Freed heap memory stays mapped for reuse (no mmap for large blocks, no trimming): for tools
+  // that allocate and free image-sized buffers repeatedly (tool.cpp says what it measured).
+  static void keep_freed_memory();
   const std::string& name() const { return name_; }
 
   CLI::App app;
