@@ -112,6 +112,18 @@ TEST(FfdPhantom, ManyBinsAtTheFinestLevelStillRecoverTheWarp) {
   EXPECT_EQ(r.report.details["levels"][0]["bins"], 64);
 }
 
+// The quick preset (session 11) on the acceptance pair: at 2 mm its caps hardly bind, so it must
+// recover the warp like the default (measured 0.214 mm; docs/register.md).
+TEST(FfdPhantom, QuickPresetRecoversTheKnownWarp) {
+  const auto& f = fixture();
+  const auto r = FfdRegistration(ffd_preset_params(FfdPreset::Quick)).run(f.warped.image, f.phantom.image, null_progress());
+  const FieldError e = breast_error(r.transform, f.warped);
+  std::printf("mono-modal, quick preset: RMSE %.3f mm in %.1f s\n", e.rmse, r.report.seconds);
+  EXPECT_LE(e.rmse, 0.3);
+  EXPECT_EQ(r.report.details["max_samples_per_control_point"].get<double>(), 32);
+  EXPECT_GT(r.report.details["jacobian_min"].get<double>(), 0);
+}
+
 // Issue 4: the multi-modal RMSE within 1.5x of the mono-modal one. Measured (defaults, this
 // pair): 0.277 vs 0.214 mm, 1.30x; phantom seeds 2 and 3 (bench-ffd prepare --seed): 1.35x and
 // 1.79x — the ratio is met on the acceptance pair (seed 1), not on every seed (docs/register.md).
