@@ -149,7 +149,7 @@ for pair in ${PAIRS:-$pairs mono-resample multi-resample}; do
   [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --seed "${SEED:-1}" --render $render $(case $pair in multi*) echo --multimodal ;; esac) \
     $(case $pair in *-offset) echo --moving-offset "$offset" ;; esac) ${PV_STEP:+--pv-step "$PV_STEP"}
   tools="regfem regfem-quick regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-1m-cap32 regfem-bins128 regfem-linear elastix elastix-nmi $fine_peer plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
-  case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-quick regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-drop elastix $fine_peer" ;; esac
+  case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-quick regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-drop elastix elastix-nmi $fine_peer" ;; esac
   if [ -n "${TOOLS:-}" ]; then
     kept=""; for tool in $tools; do case " $TOOLS " in *" $tool "*) kept="$kept $tool" ;; esac; done; tools="$kept"
   fi
