@@ -184,8 +184,8 @@ struct FfdParams {
 // Quick: the coarse levels capped at 32 samples per control point, the edge-favouring draw at weight 1
 // (it keeps the edges the thinner sample sets would lose), and the automatic spacing at least 2 of the
 // coarsest voxel axis. Measured on the analytic phantom pairs against the default (medians over
-// seeds; mono ; multi mm, CPU): 0.684 x 0.684 x 2.5 mm (seeds 1-3) 0.086 ; 0.200 -> 0.085 ; 0.179 mm
-// at 40 % less CPU; 1.368 mm (seeds 1-5) 0.098 ; 0.195 -> 0.096 ; 0.194 mm at 26 % less CPU; 2 mm
+// seeds; mono ; multi mm, CPU): 0.684 x 0.684 x 2.5 mm (seeds 1-5) 0.089 ; 0.197 -> 0.090 ; 0.185 mm
+// (multi better on 3 seeds, worse on 2) at 40 % / 30 % less CPU; 1.368 mm (seeds 1-5) 0.098 ; 0.195 -> 0.096 ; 0.194 mm at 26 % less CPU; 2 mm
 // (seeds 1-5; the caps hardly bind under ~0.5M voxels) no faster, 0.191 ; 0.278 -> 0.192 ; 0.293 mm,
 // and on the moving grid half a voxel off 0.213 ; 0.433 -> 0.205 ; 0.453 mm: a setting for images of
 // a million voxels and more. Below 32 samples per control point the multimodal coarse level fails
