@@ -40,7 +40,7 @@ int main(int argc, char** argv) {
   regtool::SimilarityOptions similarity;
   similarity.add(tool.app, p);
   tool.app.add_option("--spacing", p.spacing_mm,
-                       "Final control-point spacing (mm; default: 5 of the fixed image's finest voxels, at most 10 mm)")
+                       "Final control-point spacing (mm; default: 5 of the fixed image's finest voxels, at least --spacing-floor of its coarsest, at most 10 mm)")
       ->check(CLI::PositiveNumber);
   tool.app.add_option("--spacing-floor", p.spacing_floor_coarsest_voxels,
                       "Automatic spacing: at least this many of the fixed image's coarsest voxel axis (0: none; "
