@@ -3,7 +3,7 @@
 //
 //   bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N] [--noise SIGMA]
 //                         [--render analytic|resample] [--remap NAME] [--no-partial-volume] [--moving-offset F]
-//                         [--skin-intensity V]
+//                         [--skin-intensity V] [--pv-step MM] [--global-bump MM]
 //       writes DIR/fixed.nii.gz (the phantom under a known prone→supine-like warp),
 //       DIR/moving.nii.gz (the prone phantom; with --multimodal in a second, non-monotonic
 //       contrast g(v) = (v − 450)²/200 of the T2-like signal v),
@@ -22,6 +22,11 @@
 //       --skin-intensity V: the skin's T2-like signal (default 550, which equals a half fat / half
 //       gland mixture; diagnostics of the multi-modal ambiguity, docs/register.md session 6);
 //       --pv-step MM: the largest partial-volume sub-sample spacing of both renders (default: the phantom's, 1 mm; at least 2 sub-samples per axis);
+//       --global-bump MM: one more step after the known warp, a smooth bump of MM mm along
+//       (1, −0.6, 0.8)/|·| centred in the field of view, a Wendland bump of radius three half-diagonals
+//       (weight 1 at the centre, 0.7–0.85 at the middles of the faces, 0.45 at the corners): the motion no longer vanishes at the field of view's
+//       borders, as between two real scans (the default warp is confined to the breast; a rule that
+//       leaves the border slabs to the prior gains from that; docs/register.md, session 12);
 //       DIR/u_true.nii.gz (F(x) = M(x + u_true(x)), mm RAS+), DIR/breast.nii.gz (the
 //       evaluation mask: breast tissue of the fixed image) and DIR/body.nii.gz.
 //   bench-ffd evaluate DIR FIELD [--lps]
@@ -66,7 +71,7 @@ std::function<double(double)> remap_named(const std::string& name) {
 
 int prepare(const std::string& dir, double voxel, double amplitude, bool multimodal, int seed, double noise,
             reg::WarpRender render, const std::string& remap_name, bool partial_volume, double moving_offset,
-            std::optional<double> skin_intensity, std::optional<double> pv_step) {
+            std::optional<double> skin_intensity, std::optional<double> pv_step, double global_bump) {
   reg::BreastPhantomParams pp;
   if (pv_step) pp.partial_volume_step_mm = *pv_step;   // a bad step is refused by the phantom's validation
   if (skin_intensity) pp.intensities.skin = *skin_intensity;
@@ -78,7 +83,21 @@ int prepare(const std::string& dir, double voxel, double amplitude, bool multimo
   reg::KnownWarpParams wp;
   wp.amplitude_mm = amplitude;
   const reg::BreastPhantomModel model(ph.params);
-  const reg::KnownWarp warp = reg::KnownWarp::for_phantom(model, wp);
+  reg::KnownWarp warp = reg::KnownWarp::for_phantom(model, wp);
+  if (!std::isfinite(global_bump)) reg::fail("--global-bump: the amplitude must be finite (mm)");
+  if (global_bump != 0) {
+    std::vector<reg::KnownWarp::Step> steps = warp.steps();
+    reg::KnownWarp::Step bump;  // Kind::Bump
+    bump.centre = 0.5 * (model.fov_min() + model.fov_max());
+    bump.radii = Eigen::Vector3d::Constant(1.5 * (model.fov_max() - model.fov_min()).norm());  // 3 half-diagonals
+    bump.amplitude = global_bump * Eigen::Vector3d(1, -0.6, 0.8).normalized();
+    steps.push_back(bump);
+    const double tolerance = warp.tolerance_mm;
+    const int iterations = warp.max_iterations;
+    warp = reg::KnownWarp(steps);  // refuses a bump that could fold
+    warp.tolerance_mm = tolerance;
+    warp.max_iterations = iterations;
+  }
   reg::WarpRenderOptions ro;
   ro.render = render;
   const reg::WarpedPhantom w = reg::apply_known_warp(ph, warp, reg::null_progress(), ro);
@@ -150,6 +169,7 @@ int main(int argc, char** argv) {
       bool multimodal = false, partial_volume = true;
       double moving_offset = 0;
       std::optional<double> skin_intensity, pv_step;
+      double global_bump = 0;
       std::string remap_name = "quadratic";
       int seed = 1;
       reg::WarpRender render = reg::WarpRender::Analytic;
@@ -170,16 +190,17 @@ int main(int argc, char** argv) {
         else if (a == "--moving-offset" && i + 1 < argc) moving_offset = std::atof(argv[++i]);
         else if (a == "--skin-intensity" && i + 1 < argc) skin_intensity = std::atof(argv[++i]);
         else if (a == "--pv-step" && i + 1 < argc) pv_step = std::atof(argv[++i]);
+        else if (a == "--global-bump" && i + 1 < argc) global_bump = std::atof(argv[++i]);
         else reg::fail("unknown option " + a);
       }
       return prepare(argv[2], voxel, amplitude, multimodal, seed, noise, render, remap_name, partial_volume, moving_offset,
-                     skin_intensity, pv_step);
+                     skin_intensity, pv_step, global_bump);
     }
     if (argc >= 4 && std::string(argv[1]) == "evaluate")
       return evaluate(argv[2], argv[3], argc > 4 && std::string(argv[4]) == "--lps");
     std::fprintf(stderr, "usage: bench-ffd prepare DIR [--voxel MM] [--amplitude MM] [--multimodal] [--seed N] [--noise SIGMA]\n"
                          "                         [--render analytic|resample] [--remap quadratic|invert|quadratic-body|identity|quadratic-lung-dark]\n"
-                         "                         [--no-partial-volume] [--moving-offset FRACTION] [--skin-intensity V] [--pv-step MM]\n"
+                         "                         [--no-partial-volume] [--moving-offset FRACTION] [--skin-intensity V] [--pv-step MM] [--global-bump MM]\n"
                          "       bench-ffd evaluate DIR FIELD [--lps]\n");
     return 2;
   } catch (const std::exception& e) {

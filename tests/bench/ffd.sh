@@ -33,7 +33,9 @@
 #        OFFSET (0.5 voxel; 0: no offset rows), PV_STEP (the phantom's partial-volume sub-sample
 #        spacing in mm, bench-ffd prepare --pv-step; empty: the phantom default, ≤ 1 mm and ≥ 2 per axis),
 #        PAIRS / TOOLS (a subset of the table's pairs / tools; default all), SEED (the phantom seed of
-#        the pairs, 1; the pairs are cached in OUT_DIR: give each seed its own)
+#        the pairs, 1; the pairs are cached in OUT_DIR: give each seed its own), GLOBAL_BUMP (mm,
+#        bench-ffd prepare --global-bump: a smooth motion on top of the known warp that reaches the
+#        field of view's borders, where the known warp vanishes; empty: none; its own OUT_DIR too)
 #
 # The machine is shared and noisy: quote medians, compare only runs of the same session.
 set -euo pipefail
@@ -147,7 +149,8 @@ for pair in ${PAIRS:-$pairs mono-resample multi-resample}; do
   d="$out/$pair"; [ "${pair%-offset}" != "$pair" ] && d="$out/$pair$offset"; mkdir -p "$d"
   render=analytic; case $pair in *-resample) render=resample ;; esac
   [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --seed "${SEED:-1}" --render $render $(case $pair in multi*) echo --multimodal ;; esac) \
-    $(case $pair in *-offset) echo --moving-offset "$offset" ;; esac) ${PV_STEP:+--pv-step "$PV_STEP"}
+    $(case $pair in *-offset) echo --moving-offset "$offset" ;; esac) ${PV_STEP:+--pv-step "$PV_STEP"} \
+    ${GLOBAL_BUMP:+--global-bump "$GLOBAL_BUMP"}
   tools="regfem regfem-quick regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-1m-cap32 regfem-bins128 regfem-linear elastix elastix-nmi $fine_peer plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
   case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-quick regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-drop elastix elastix-nmi $fine_peer" ;; esac
   if [ -n "${TOOLS:-}" ]; then

@@ -8,7 +8,9 @@
 #   env: SEEDS ("1 2 3 4 5"), VOXEL (2.0, in-plane mm; slices 2.5 mm), NOISE (10), THREADS (2), TAG (run),
 #        OFFSET (0: both images on one grid; F: the moving image on the grid shifted by F voxels along
 #        every axis, as two scans are — same-grid pairs reward the grid coincidence, docs/register.md),
-#        PV_STEP (partial-volume sub-sample spacing of the renders, mm; empty: the phantom default)
+#        PV_STEP (partial-volume sub-sample spacing of the renders, mm; empty: the phantom default),
+#        GLOBAL_BUMP (mm: `bench-ffd prepare --global-bump`, a smooth motion that reaches the field of
+#        view's borders on top of the known warp; empty: none)
 #
 # One run per seed: read the spread over seeds, not a single row. Prints a markdown table.
 set -euo pipefail
@@ -27,11 +29,11 @@ rows="$out/$tag/rows.txt"; : > "$rows"
 for seed in $seeds; do
   declare -A rmse=() jmin=() cpu=()
   for pair in mono multi; do
-    d="$out/pairs/v${voxel}_n${noise}_s${seed}_${pair}$([ "$offset" = 0 ] || echo "_off${offset}")${PV_STEP:+_pv$PV_STEP}"
+    d="$out/pairs/v${voxel}_n${noise}_s${seed}_${pair}$([ "$offset" = 0 ] || echo "_off${offset}")${PV_STEP:+_pv$PV_STEP}${GLOBAL_BUMP:+_gb$GLOBAL_BUMP}"
     if [ ! -f "$d/u_true.nii.gz" ]; then
       mkdir -p "$d"
       "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --seed "$seed" --noise "$noise" \
-        $([ $pair = multi ] && echo --multimodal) $([ "$offset" = 0 ] || echo --moving-offset "$offset") ${PV_STEP:+--pv-step "$PV_STEP"} > /dev/null
+        $([ $pair = multi ] && echo --multimodal) $([ "$offset" = 0 ] || echo --moving-offset "$offset") ${PV_STEP:+--pv-step "$PV_STEP"} ${GLOBAL_BUMP:+--global-bump "$GLOBAL_BUMP"} > /dev/null
     fi
     u="$out/$tag/u_s${seed}_${pair}.nii.gz"
     t="$out/$tag/time_s${seed}_${pair}.txt"
