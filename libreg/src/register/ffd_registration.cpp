@@ -640,24 +640,27 @@ double ffd_bending_coarsest_weight(const FfdParams& p) {
   return ffd_bending_weight(p);
 }
 
+namespace {
+// The automatic spacing's rule (ffd_final_spacing), shared with the report's spacing_rule text.
+constexpr int kAutomaticSpacingVoxels = 5;
+constexpr int kLargestAutomaticSpacingMm = 10;
+}  // namespace
+
 double ffd_final_spacing(const FfdParams& p, const Geometry& fixed) {
   if (p.spacing_mm != 0) return p.spacing_mm;
-  constexpr double kVoxels = 5, kLargestAutomaticMm = 10;
   const double floor = std::max(0.0, p.spacing_floor_coarsest_voxels) * fixed.spacing.maxCoeff();
-  return std::min(kLargestAutomaticMm, std::max(kVoxels * fixed.spacing.minCoeff(), floor));
+  return std::min<double>(kLargestAutomaticSpacingMm, std::max(kAutomaticSpacingVoxels * fixed.spacing.minCoeff(), floor));
 }
 
 namespace {
 // The report's spacing_rule: how ffd_final_spacing chose the spacing.
 std::string ffd_spacing_rule(const FfdParams& p) {
   if (p.spacing_mm != 0) return "given";
-  std::string rule = "automatic: 5 finest fixed voxels";
-  if (p.spacing_floor_coarsest_voxels > 0) {
-    std::ostringstream floor;
-    floor << p.spacing_floor_coarsest_voxels;
-    rule += ", at least " + floor.str() + " coarsest";
-  }
-  return rule + ", at most 10 mm";
+  std::ostringstream rule;
+  rule << "automatic: " << kAutomaticSpacingVoxels << " finest fixed voxels";
+  if (p.spacing_floor_coarsest_voxels > 0) rule << ", at least " << p.spacing_floor_coarsest_voxels << " coarsest";
+  rule << ", at most " << kLargestAutomaticSpacingMm << " mm";
+  return rule.str();
 }
 }  // namespace
 
