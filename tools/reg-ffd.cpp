@@ -94,13 +94,14 @@ int main(int argc, char** argv) {
   tool.app.add_option("--overlap", overlap,
                       "Samples that leave the moving image: drop (left out while outside), fixed-domain (each level's "
                       "samples fixed at its start: those mapping --overlap-margin voxels inside the moving image; the "
-                      "moving image extended by its border value, so none is dropped), or auto (drop when both images "
-                      "lie on one grid, fixed-domain otherwise)")
+                      "moving image extended by its border value, so none is dropped), or auto (fixed-domain with the "
+                      "default margin; before session 13 auto chose drop when both images lie on one grid)")
       ->capture_default_str()
       ->check(CLI::IsMember({"auto", "drop", "fixed-domain"}));
-  tool.app.add_option("--overlap-margin", p.overlap_margin,
-                      "fixed-domain: margin in voxels of the level's moving image")
-      ->capture_default_str()
+  double overlap_margin = 0;
+  tool.app.add_option("--overlap-margin", overlap_margin,
+                      "fixed-domain: margin in voxels of the level's moving image (default: 2 when both images lie "
+                      "on one grid, 3 otherwise)")
       ->check(CLI::NonNegativeNumber);
   tool.app.add_option("--optimiser", optimiser, "Optimiser of every level: cg (Polak-Ribiere) or lbfgs (L-BFGS, Armijo backtracking)")
       ->capture_default_str()
@@ -123,6 +124,7 @@ int main(int argc, char** argv) {
     if (!tool.app.count("--sample-gradient-weight")) p.sample_gradient_weight = preset_params.sample_gradient_weight;
     if (!tool.app.count("--spacing-floor")) p.spacing_floor_coarsest_voxels = preset_params.spacing_floor_coarsest_voxels;
     p.correct_folding = !no_folding;
+    if (tool.app.count("--overlap-margin")) p.overlap_margin = overlap_margin;
     p.overlap = overlap == "fixed-domain" ? reg::FfdOverlap::FixedDomain
                 : overlap == "drop"       ? reg::FfdOverlap::Drop
                                           : reg::FfdOverlap::Auto;

@@ -24,8 +24,9 @@
 # by cubic B-spline, an inverse crime; multi = the remap of the rendered noisy image), regfem only.
 # Rows mono-offset / multi-offset: the same pairs with the moving image rendered on a grid shifted
 # by OFFSET voxels along every axis (two scans never share a grid; the same-grid pairs reward the
-# coincidence, docs/register.md session 5); regfem at its default (--overlap auto: fixed-domain
-# there), regfem-drop (--overlap drop, the default before session 6) and elastix (PEER_REPEATS runs).
+# coincidence, docs/register.md session 5); regfem at its default (--overlap auto: fixed-domain,
+# margin 3 there, 2 on one grid), regfem-drop (--overlap drop: the default before session 6, and on
+# one grid in sessions 6-12; also on the same-grid pairs) and elastix (PEER_REPEATS runs).
 # Then a speed-accuracy sweep of reg-ffd (spacing x levels x iterations x bins, both pairs).
 #
 #   tests/bench/ffd.sh [BUILD_DIR] [OUT_DIR]
@@ -151,7 +152,7 @@ for pair in ${PAIRS:-$pairs mono-resample multi-resample}; do
   [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --seed "${SEED:-1}" --render $render $(case $pair in multi*) echo --multimodal ;; esac) \
     $(case $pair in *-offset) echo --moving-offset "$offset" ;; esac) ${PV_STEP:+--pv-step "$PV_STEP"} \
     ${GLOBAL_BUMP:+--global-bump "$GLOBAL_BUMP"}
-  tools="regfem regfem-quick regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-1m-cap32 regfem-bins128 regfem-linear elastix elastix-nmi $fine_peer plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
+  tools="regfem regfem-quick regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-1m-cap32 regfem-bins128 regfem-linear regfem-drop elastix elastix-nmi $fine_peer plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
   case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-quick regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-drop elastix elastix-nmi $fine_peer" ;; esac
   if [ -n "${TOOLS:-}" ]; then
     kept=""; for tool in $tools; do case " $TOOLS " in *" $tool "*) kept="$kept $tool" ;; esac; done; tools="$kept"

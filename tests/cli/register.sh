@@ -67,16 +67,17 @@ expect_fail "do not overlap" "$bin/reg-affine" --quiet --fixed fixed.nii.gz --mo
 expect_fail "max_samples_per_control_point" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --max-samples-per-control-point -1 --output-field bad.nii.gz
 expect_fail "sample_gradient_weight" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --sample-gradient-weight -1 --output-field bad.nii.gz
 expect_fail "clip percentiles" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --clip-percentiles 60 40 --output-field bad.nii.gz
-# --clip-percentiles reaches the registration (the report) and --overlap auto resolves to drop on one grid.
+# --clip-percentiles reaches the registration (the report) and --overlap auto resolves to fixed-domain with
+# margin 2 on one grid (session 13).
 "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --output-field U2.nii.gz --spacing 10 --levels 1 \
   --max-iterations 2 --clip-percentiles 0 100 --max-samples-per-control-point 4 --report ffd2.json
 # --bins is the finest level's, --coarse-bins caps the others (the report's per-level bins);
-# --sample-gradient-weight reaches the report (default 0.3).
+# --sample-gradient-weight reaches the report (default 0.3); a given --overlap-margin wins over the grids' one.
 "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --output-field U3.nii.gz --spacing 10 --levels 2 \
-  --max-iterations 2 --bins 96 --coarse-bins 40 --sample-gradient-weight 2 --report ffd3.json
-"$PY" -c "import json; d = json.load(open('ffd3.json'))['registration']['details']; assert d['bins'] == 96 and d['coarse_bins'] == 40, d; assert [l['bins'] for l in d['levels']] == [40, 96], d['levels']; assert d['sample_gradient_weight'] == 2, d"
+  --max-iterations 2 --bins 96 --coarse-bins 40 --sample-gradient-weight 2 --overlap-margin 1 --report ffd3.json
+"$PY" -c "import json; d = json.load(open('ffd3.json'))['registration']['details']; assert d['bins'] == 96 and d['coarse_bins'] == 40, d; assert [l['bins'] for l in d['levels']] == [40, 96], d['levels']; assert d['sample_gradient_weight'] == 2, d; assert d['overlap_margin'] == 1 and d['overlap_margin_given'], d"
 expect_fail "coarse-bins" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --coarse-bins 4 --output-field bad.nii.gz
-"$PY" -c "import json; d = json.load(open('ffd2.json'))['registration']['details']; assert d['clip_percentiles'] == [0, 100], d['clip_percentiles']; assert d['overlap'] == 'auto' and d['overlap_applied'] == 'drop', d; assert d['max_samples_per_control_point'] == 4, d; assert d['sample_gradient_weight'] == 0.3, d; l = d['levels'][0]; assert l['samples_before_overlap'] <= 1.1 * 4 * l['control_points'], l"
+"$PY" -c "import json; d = json.load(open('ffd2.json'))['registration']['details']; assert d['clip_percentiles'] == [0, 100], d['clip_percentiles']; assert d['overlap'] == 'auto' and d['overlap_applied'] == 'fixed-domain' and d['overlap_margin'] == 2 and d['congruent_grids'], d; assert d['max_samples_per_control_point'] == 4, d; assert d['sample_gradient_weight'] == 0.3, d; l = d['levels'][0]; assert l['samples_before_overlap'] <= 1.1 * 4 * l['control_points'], l"
 # --preset quick sets its three values where the options are not given; given ones win.
 "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --output-field U4.nii.gz --levels 1 \
   --max-iterations 2 --preset quick --report ffd4.json

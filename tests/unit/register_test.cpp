@@ -661,7 +661,9 @@ TEST(FfdRegistration, CoarseLevelsUseTheCoarseBinCount) {
   EXPECT_EQ(la[1]["bins"], 128);
   EXPECT_EQ(lb[1]["bins"], 32);
   EXPECT_EQ(la[0]["iterations"], lb[0]["iterations"]);
-  EXPECT_NEAR(la[0]["nmi_after"].get<double>(), lb[0]["nmi_after"].get<double>(), 1e-6);
+  // The rounding of the bin-unit scaling: 2.1e-6 with session 13's overlap rule (fixed-domain, its
+  // border-extended moving image), under 1e-6 with drop.
+  EXPECT_NEAR(la[0]["nmi_after"].get<double>(), lb[0]["nmi_after"].get<double>(), 1e-5);
   EXPECT_NE(la[1]["nmi_after"].get<double>(), lb[1]["nmi_after"].get<double>());  // the finest level: 128 bins
   const auto d = FfdRegistration(FfdParams{}).run(c.fixed, c.moving, null_progress());
   for (const auto& l : d.report.details["levels"]) EXPECT_EQ(l["bins"], 64);
@@ -881,39 +883,93 @@ TEST(FfdRegistration, FixedDomainOverlapKeepsAnOffsetGridIdentityPairAtIdentity)
   EXPECT_LT(n_fixed, 0.02);
   EXPECT_GT(n_drop, 5 * n_fixed);  // 0.13 mm when written
   p.overlap = FfdOverlap::FixedDomain;
-  p.overlap_margin = -1;
+  p.overlap_margin = -1.0;
   EXPECT_THROW(FfdRegistration(p).run(fixed, moving, null_progress()), Error);
 }
 
-// The default overlap rule (Auto): drop on congruent grids (the border samples of both images are
-// the same voxels), fixed-domain otherwise (FixedDomainOverlap... above: an offset pair). Here: the
-// resolver at the congruence tolerance, and a same-grid pair (texture shifted by 1.5 mm) whose
-// Auto run is the Drop run bit for bit.
-TEST(FfdRegistration, AutoOverlapDropsOnOneGridAndFixesTheDomainOnAnother) {
+// The default overlap rule (Auto, session 13): fixed-domain at every level, with a margin of
+// kFfdOverlapMarginOneGrid (2) moving voxels on congruent grids and kFfdOverlapMarginTwoGrids (3)
+// otherwise; a margin given wins, and Drop stays Drop. Here: the resolver at the congruence
+// tolerance, and a same-grid pair whose motion reaches the field of view's borders (a 2 mm Wendland
+// bump as bench-ffd prepare --global-bump's, radius 60 mm: 0.7 mm at the cube's corners). Dropping
+// samples lets the optimiser push the border samples that fit badly out of the image; the fixed
+// domain keeps them. Judged 10 mm inside the faces (beyond, the truth leaves the image and both
+// rules extrapolate). Measured when written on this and seven other motions (translations, the sine
+// modes of true_u, a scaling, a rotation), SSD and NMI, 2 and 3 levels: fixed-domain under drop in
+// all 32 there, by 1.2-11x; drop at the finest level only (fixed-domain before it) mostly near drop.
+TEST(FfdRegistration, AutoOverlapFixesTheDomainWithAMarginByTheGrids) {
   const Geometry gf = cube(24, {2, 2, 2});
   Geometry near = gf, off = gf, finer = gf;
   near.origin += Eigen::Vector3d(1e-4, 0, 0);  // within Geometry::congruent's 1e-3 mm
   off.origin += Eigen::Vector3d(0, 0.5, 0);
   finer.spacing = Eigen::Vector3d(2, 2, 2.01);
-  EXPECT_EQ(ffd_resolve_overlap(FfdOverlap::Auto, gf, gf), FfdOverlap::Drop);
-  EXPECT_EQ(ffd_resolve_overlap(FfdOverlap::Auto, gf, near), FfdOverlap::Drop);
-  EXPECT_EQ(ffd_resolve_overlap(FfdOverlap::Auto, gf, off), FfdOverlap::FixedDomain);
-  EXPECT_EQ(ffd_resolve_overlap(FfdOverlap::Auto, gf, finer), FfdOverlap::FixedDomain);
-  EXPECT_EQ(ffd_resolve_overlap(FfdOverlap::Drop, gf, off), FfdOverlap::Drop);
-  EXPECT_EQ(ffd_resolve_overlap(FfdOverlap::FixedDomain, gf, gf), FfdOverlap::FixedDomain);
-  const Texture tex(24, 5);
-  const ImageF fixed = make_image(gf, [&](const Eigen::Vector3d& x) { return 100 * tex(x); });
-  const ImageF moving = make_image(gf, [&](const Eigen::Vector3d& x) { return 100 * tex(x - Eigen::Vector3d(1.5, 0, 0)); });
   FfdParams p;
-  p.spacing_mm = 12;
-  p.levels = 2;
-  p.max_iterations = 20;
-  const auto autod = FfdRegistration(p).run(fixed, moving, null_progress());
+  auto rule = [&](const Geometry& m) { return ffd_resolve_overlap(p, gf, m); };
+  for (const Geometry& m : {gf, near}) {
+    EXPECT_EQ(rule(m).mode, FfdOverlap::FixedDomain);
+    EXPECT_EQ(rule(m).margin_voxels, kFfdOverlapMarginOneGrid);
+    EXPECT_TRUE(rule(m).congruent_grids);
+  }
+  for (const Geometry& m : {off, finer}) {
+    EXPECT_EQ(rule(m).mode, FfdOverlap::FixedDomain);
+    EXPECT_EQ(rule(m).margin_voxels, kFfdOverlapMarginTwoGrids);
+    EXPECT_FALSE(rule(m).congruent_grids);
+  }
+  p.overlap_margin = 1;
+  EXPECT_EQ(rule(gf).margin_voxels, 1);
+  EXPECT_EQ(rule(off).margin_voxels, 1);
   p.overlap = FfdOverlap::Drop;
-  const auto drop = FfdRegistration(p).run(fixed, moving, null_progress());
-  EXPECT_TRUE(identical_coefficients(autod, drop));
-  EXPECT_EQ(autod.report.details["overlap_applied"].get<std::string>(), "drop");
-  EXPECT_GT(field_rmse(autod.transform, gf, 0, 0), 0.5);  // it did register (the 1.5 mm shift)
+  EXPECT_EQ(rule(off).mode, FfdOverlap::Drop);
+  p.overlap = FfdOverlap::FixedDomain;
+  p.overlap_margin.reset();
+  EXPECT_EQ(rule(gf).margin_voxels, kFfdOverlapMarginOneGrid);
+
+  const Texture tex(24, 5);
+  const Eigen::Vector3d dir = Eigen::Vector3d(1, -0.6, 0.8).normalized();
+  auto u_true = [&](const Eigen::Vector3d& x) -> Eigen::Vector3d {
+    const double r = x.norm() / 60;
+    return 2.0 * std::pow(1 - r, 4) * (4 * r + 1) * dir;  // r < 1 inside the cube
+  };
+  const ImageF fixed = make_image(gf, [&](const Eigen::Vector3d& x) { return 100 * tex(x + u_true(x)); });
+  const ImageF moving = make_image(gf, [&](const Eigen::Vector3d& x) { return 100 * tex(x); });
+  auto central_error = [&](const FfdResult& r) {  // RMS over the voxels 10 mm inside the faces
+    double ss = 0;
+    int n = 0;
+    for (int k = 0; k < gf.size[2]; ++k)
+      for (int j = 0; j < gf.size[1]; ++j)
+        for (int i = 0; i < gf.size[0]; ++i) {
+          const Eigen::Vector3d x = gf.voxel_world(i, j, k);
+          if (x.cwiseAbs().maxCoeff() >= 13) continue;
+          ss += (r.transform.apply(x) - x - u_true(x)).squaredNorm();
+          ++n;
+        }
+    return std::sqrt(ss / n);
+  };
+  FfdParams q;
+  q.spacing_mm = 12;
+  q.levels = 2;
+  q.max_iterations = 20;
+  const auto autod = FfdRegistration(q).run(fixed, moving, null_progress());
+  q.overlap = FfdOverlap::FixedDomain;
+  q.overlap_margin = kFfdOverlapMarginOneGrid;
+  const auto fixed_domain = FfdRegistration(q).run(fixed, moving, null_progress());
+  EXPECT_TRUE(identical_coefficients(autod, fixed_domain));
+  q.overlap = FfdOverlap::Drop;
+  const auto drop = FfdRegistration(q).run(fixed, moving, null_progress());
+  const auto& d = autod.report.details;
+  EXPECT_EQ(d["overlap"].get<std::string>(), "auto");
+  EXPECT_EQ(d["overlap_applied"].get<std::string>(), "fixed-domain");
+  EXPECT_EQ(d["overlap_margin"].get<double>(), kFfdOverlapMarginOneGrid);
+  EXPECT_FALSE(d["overlap_margin_given"].get<bool>());
+  EXPECT_TRUE(d["congruent_grids"].get<bool>());
+  EXPECT_LT(d["levels"][0]["samples"].get<std::size_t>(), d["levels"][0]["samples_before_overlap"].get<std::size_t>());
+  EXPECT_TRUE(fixed_domain.report.details["overlap_margin_given"].get<bool>());
+  EXPECT_EQ(drop.report.details["overlap_applied"].get<std::string>(), "drop");
+  const double e_auto = central_error(autod), e_drop = central_error(drop);
+  std::printf("same-grid bump to the borders, central field error RMS: auto (fixed-domain, margin 2) %.4f mm, "
+              "drop %.4f mm\n", e_auto, e_drop);
+  EXPECT_LT(e_auto, 0.03);          // 0.017 mm when written (the bump: 2 mm at the centre)
+  EXPECT_LT(e_auto, 0.6 * e_drop);  // drop 0.043 mm when written
 }
 
 // L-BFGS (detail::minimise_lbfgs) on analytic problems, in the FFD's units: blocks of 3

@@ -606,9 +606,11 @@ const char* ffd_overlap_name(FfdOverlap o) {
   return "?";
 }
 
-FfdOverlap ffd_resolve_overlap(FfdOverlap o, const Geometry& fixed, const Geometry& moving) {
-  if (o != FfdOverlap::Auto) return o;
-  return fixed.congruent(moving) ? FfdOverlap::Drop : FfdOverlap::FixedDomain;
+FfdOverlapRule ffd_resolve_overlap(const FfdParams& p, const Geometry& fixed, const Geometry& moving) {
+  const bool one_grid = fixed.congruent(moving);
+  if (p.overlap == FfdOverlap::Drop) return {FfdOverlap::Drop, 0, one_grid};
+  const double margin = one_grid ? kFfdOverlapMarginOneGrid : kFfdOverlapMarginTwoGrids;
+  return {FfdOverlap::FixedDomain, p.overlap_margin.value_or(margin), one_grid};
 }
 
 bool ffd_normalises_metric(const FfdParams& p) { return p.normalise_metric == MetricNormalisation::On; }
@@ -734,7 +736,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   require(p.sample_jitter >= 0 && p.sample_jitter <= 0.5, "ffd: sample_jitter must be in [0, 0.5] voxels");
   require(p.sample_gradient_weight >= 0 && std::isfinite(p.sample_gradient_weight),
           "ffd: sample_gradient_weight must be >= 0 (0: uniform sampling)");
-  require(p.overlap_margin >= 0 && std::isfinite(p.overlap_margin), "ffd: overlap_margin must be >= 0 voxels");
+  require(!p.overlap_margin || (*p.overlap_margin >= 0 && std::isfinite(*p.overlap_margin)),
+          "ffd: overlap_margin must be >= 0 voxels");
   require(p.max_iterations >= 0, "ffd: max_iterations must be >= 0");
   require(p.bending >= 0 && p.linear_elastic >= 0 && p.log_jacobian >= 0, "ffd: penalty weights must be >= 0");
   require(p.metric_weight > 0 && std::isfinite(p.metric_weight), "ffd: metric_weight must be positive");
@@ -753,7 +756,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   const int levels = pair.levels + shared;
   auto img = [&](int l) { return static_cast<std::size_t>(std::max(0, l - shared)); };
   const bool nmi = p.metric == SimilarityMetric::NMI;
-  const FfdOverlap overlap = ffd_resolve_overlap(p.overlap, fixed_in.geometry, moving_in.geometry);
+  const FfdOverlapRule overlap = ffd_resolve_overlap(p, fixed_in.geometry, moving_in.geometry);
 
   const double coarse_spacing = p.spacing_mm * std::pow(2.0, levels - 1);
   BSplineTransform transform(BSplineTransform::lattice_covering(fixed_in.geometry, coarse_spacing), initial_);
@@ -827,8 +830,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     std::vector<double> x;
     to_vector(transform.coefficients(), x);
     const std::size_t ns_all = ns;
-    if (overlap == FfdOverlap::FixedDomain)  // margin: voxels of the level's moving image
-      restrict_to_overlap(L, transform.coefficients(), Eigen::Vector3d::Constant(p.overlap_margin));
+    if (overlap.mode == FfdOverlap::FixedDomain)  // margin: voxels of the level's moving image
+      restrict_to_overlap(L, transform.coefficients(), Eigen::Vector3d::Constant(overlap.margin_voxels));
     const std::size_t ns_level = L.samples.voxel.size();
     if (l == 0 && normalise) {
       LevelEnergy probe(L, metric, ops, p, p.metric_weight, 0);
@@ -948,8 +951,10 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"image_levels", pair.levels},
                  {"sample_jitter", p.sample_jitter},
                  {"overlap", ffd_overlap_name(p.overlap)},
-                 {"overlap_applied", ffd_overlap_name(overlap)},
-                 {"overlap_margin", p.overlap_margin},
+                 {"overlap_applied", ffd_overlap_name(overlap.mode)},
+                 {"overlap_margin", overlap.margin_voxels},
+                 {"overlap_margin_given", p.overlap_margin.has_value()},
+                 {"congruent_grids", overlap.congruent_grids},
                  {"bins", p.bins},
                  {"coarse_bins", p.coarse_bins},
                  {"clip_percentiles", {p.clip_low_percentile, p.clip_high_percentile}},

@@ -48,15 +48,25 @@ const char* ffd_optimiser_name(FfdOptimiser o);
 // T(x) lies at least `overlap_margin` moving voxels inside the moving image — and no sample is
 // dropped during the level: outside the image the moving image is extended by its border value
 // (clamped, zero gradient across the border), so the objective is continuous.
-// Auto (the default, session 6): Drop when the two images lie on congruent grids
-// (Geometry::congruent: same size, voxel centres within 1e-3 mm), FixedDomain otherwise. On one
-// grid the border rows of both images (and of both pyramids) are the same voxels and carry
-// consistent information, and Drop is the better of the two; on different grids — two scans —
-// the border samples are inconsistent and Drop lets the optimiser trade the interior for them.
+// Auto (the default; session 13): FixedDomain at every level, with a margin of
+// kFfdOverlapMarginOneGrid voxels when the two images lie on congruent grids (Geometry::congruent:
+// same size, voxel centres within 1e-3 mm) and kFfdOverlapMarginTwoGrids otherwise. Sessions 6-12
+// resolved Auto to Drop on one grid: better only while the motion vanished at the field of view's
+// borders (the bench's known warp). Once the borders move (bench-ffd prepare --global-bump 2),
+// dropping samples lets the optimiser push the badly fitting border samples out; on one grid
+// fixed-domain takes the mono-modal error from 0.533 to 0.367 mm at 0.684 mm (seeds 1-3, --preset
+// quick), 0.595 to 0.453 at 1.368 mm, 0.862 to 0.746 at 2 mm, and the multi-modal one from 0.511 to
+// 0.387 at 1.368 mm and 0.899 to 0.585 at 2 mm (0.405 -> 0.416 at 0.684 mm). Where the borders stay
+// it costs, mono ; multi: 0.085 ; 0.179 -> 0.092 ; 0.196 mm at 0.684 mm, 0.098 ; 0.193 -> 0.094 ;
+// 0.210 at 1.368 mm (seeds 1-3), 0.191 ; 0.278 -> 0.222 ; 0.279 at 2 mm (seeds 1-5). Drop at the
+// finest level only (fixed-domain before it) is a little better there but no better where the
+// borders move, and 1.1-5.5x worse than fixed-domain at every level on analytic pairs (the unit
+// test's; docs/register.md, session 13). On two grids margin 3 beats 2 (2 mm offset seeds 1-3:
+// 0.213 against 0.254 mm mono-modal).
 enum class FfdOverlap { Drop, FixedDomain, Auto };
 const char* ffd_overlap_name(FfdOverlap o);
-// The rule Auto resolves to for this pair (Drop or FixedDomain; other values are returned as given).
-FfdOverlap ffd_resolve_overlap(FfdOverlap o, const Geometry& fixed, const Geometry& moving);
+inline constexpr double kFfdOverlapMarginOneGrid = 2;  // voxels of the level's moving image
+inline constexpr double kFfdOverlapMarginTwoGrids = 3;
 
 struct FfdParams {
   SimilarityMetric metric = SimilarityMetric::NMI;
@@ -154,16 +164,14 @@ struct FfdParams {
   // contrast does not map linearly): off by default.
   double sample_jitter = 0;
   // Samples that leave the moving image (session 5b, FfdOverlap above) and, for FixedDomain, the
-  // margin in voxels of the level's moving image that a sample must lie inside at the level's start.
+  // margin in voxels of the level's moving image that a sample must lie inside at the level's start
+  // (unset: kFfdOverlapMarginOneGrid on congruent grids, kFfdOverlapMarginTwoGrids otherwise).
   // Measured on the analytic phantom pairs (docs/register.md, session 5b): with the moving image on
   // a grid half a voxel off the fixed one, fixed-domain (margin 3) takes the mono-modal RMSE from
   // 0.60-0.88 to 0.22-0.28 mm and the multi-modal one from 0.46-0.52 to 0.40-0.48 mm (seeds 1-5),
-  // and a noise-free identity pair's spurious field from 0.42 to 0.06 mm; on the same-grid pairs
-  // (the grids coincide, the border samples are consistent) it costs: multi-modal worst 0.321 ->
-  // 0.438 mm. Hence the default Auto: drop on congruent grids, fixed-domain on different ones
-  // (session 6: same-grid results unchanged bit for bit).
+  // and a noise-free identity pair's spurious field from 0.42 to 0.06 mm.
   FfdOverlap overlap = FfdOverlap::Auto;
-  double overlap_margin = 3;
+  std::optional<double> overlap_margin;
   // Session 5: the optimiser (CG default; see FfdOptimiser) and L-BFGS's number of correction pairs.
   FfdOptimiser optimiser = FfdOptimiser::CG;
   int lbfgs_memory = 7;
@@ -179,6 +187,16 @@ struct FfdParams {
   // float bit). false evaluates every trial from scratch: a verification switch, not a trade-off.
   bool closed_form_line_trials = true;
 };
+
+// The overlap rule a run applies to this pair at every level: Drop or FixedDomain, and
+// FixedDomain's margin in voxels of the level's moving image (0 for Drop). Auto resolves as
+// documented at FfdOverlap.
+struct FfdOverlapRule {
+  FfdOverlap mode = FfdOverlap::FixedDomain;
+  double margin_voxels = kFfdOverlapMarginTwoGrids;
+  bool congruent_grids = false;  // the pair lies on one grid (Geometry::congruent)
+};
+FfdOverlapRule ffd_resolve_overlap(const FfdParams& p, const Geometry& fixed, const Geometry& moving);
 
 // Named settings along the speed-accuracy trade (session 11; docs/register.md). Default: FfdParams{}.
 // Quick: the coarse levels capped at 32 samples per control point, the edge-favouring draw at weight 1
