@@ -110,6 +110,10 @@ int main(int argc, char** argv) {
   app.add_option("--warp-cranial", w.cranial_fraction, "Cranial shift / amplitude")->capture_default_str();
   app.add_option("--warp-bumps", w.random_bumps, "Random local bumps")->capture_default_str();
   app.add_option("--warp-seed", w.seed, "Seed of the random bumps")->capture_default_str();
+  app.add_option("--warp-border-motion", w.border_motion_mm,
+                 "A last smooth step that moves the field of view's borders too (mm at the centre; 0.45-0.8x of it at "
+                 "the borders, where the warp otherwise vanishes): pairs like two real scans")
+      ->capture_default_str();
   std::string render = "resample";
   app.add_option("--render", render,
                  "How warped.nii.gz is made: resample (the prone image pulled back by cubic B-spline, same noise) or "

@@ -26,7 +26,9 @@
 //       (1, −0.6, 0.8)/|·| centred in the field of view, a Wendland bump of radius three half-diagonals
 //       (weight 1 at the centre, 0.7–0.8 at the middles of the faces, 0.45 at the corners): the motion no longer vanishes at the field of view's
 //       borders, as between two real scans (the default warp is confined to the breast; a rule that
-//       leaves the border slabs to the prior gains from that; docs/register.md, session 12);
+//       leaves the border slabs to the prior gains from that; docs/register.md, session 12; since
+//       session 13 the known warp's own KnownWarpParams::border_motion_mm, reg-phantom
+//       --warp-border-motion);
 //       DIR/u_true.nii.gz (F(x) = M(x + u_true(x)), mm RAS+), DIR/breast.nii.gz (the
 //       evaluation mask: breast tissue of the fixed image) and DIR/body.nii.gz.
 //   bench-ffd evaluate DIR FIELD [--lps]
@@ -83,21 +85,9 @@ int prepare(const std::string& dir, double voxel, double amplitude, bool multimo
   reg::KnownWarpParams wp;
   wp.amplitude_mm = amplitude;
   const reg::BreastPhantomModel model(ph.params);
-  reg::KnownWarp warp = reg::KnownWarp::for_phantom(model, wp);
   if (!std::isfinite(global_bump)) reg::fail("--global-bump: the amplitude must be finite (mm)");
-  if (global_bump != 0) {
-    std::vector<reg::KnownWarp::Step> steps = warp.steps();
-    reg::KnownWarp::Step bump;  // Kind::Bump
-    bump.centre = 0.5 * (model.fov_min() + model.fov_max());
-    bump.radii = Eigen::Vector3d::Constant(1.5 * (model.fov_max() - model.fov_min()).norm());  // 3 half-diagonals
-    bump.amplitude = global_bump * Eigen::Vector3d(1, -0.6, 0.8).normalized();
-    steps.push_back(bump);
-    const double tolerance = warp.tolerance_mm;
-    const int iterations = warp.max_iterations;
-    warp = reg::KnownWarp(steps);  // refuses a bump that could fold
-    warp.tolerance_mm = tolerance;
-    warp.max_iterations = iterations;
-  }
+  wp.border_motion_mm = global_bump;  // refused by the known warp when it could fold
+  const reg::KnownWarp warp = reg::KnownWarp::for_phantom(model, wp);
   reg::WarpRenderOptions ro;
   ro.render = render;
   const reg::WarpedPhantom w = reg::apply_known_warp(ph, warp, reg::null_progress(), ro);

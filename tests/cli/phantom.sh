@@ -34,6 +34,11 @@ grep -q '"render": "resample"' "$S/ph/phantom.json" || { echo "FAIL: the default
 grep -q '"render": "analytic"' "$S/pha/phantom.json" || { echo "FAIL: phantom.json lacks the analytic render"; fail=1; }
 cmp -s "$S/ph/u_true.nii.gz" "$S/pha/u_true.nii.gz" || { echo "FAIL: u_true depends on the render"; fail=1; }
 cmp -s "$S/ph/warped.nii.gz" "$S/pha/warped.nii.gz" && { echo "FAIL: analytic render equals the resampled image"; fail=1; }
+# --warp-border-motion: one more smooth step that reaches the field of view's borders (session 13).
+"$BIN/reg-phantom" -o "$S/phb" --voxel-size 3 3 3 --mesh-spacing 4 --known-warp --warp-amplitude 10 --quiet \
+  --warp-border-motion 2 || { echo "FAIL: reg-phantom --warp-border-motion"; fail=1; }
+grep -q '"border_motion_mm": 2' "$S/phb/phantom.json" || { echo "FAIL: phantom.json lacks the border motion"; fail=1; }
+cmp -s "$S/ph/u_true.nii.gz" "$S/phb/u_true.nii.gz" && { echo "FAIL: the border motion left u_true as it was"; fail=1; }
 
 # Pictures.
 "$BIN/reg-snapshot" "$S/ph/warped.nii.gz" -o "$S/all.png" --plane all --overlay-labels "$S/ph/warped_labels.nii.gz" \
@@ -56,6 +61,7 @@ check_error 1 "$S/bad4" -- "$BIN/reg-phantom" -o "$S/bad4" --fibroglandular-frac
 check_error 1 "$S/bad5" -- "$BIN/reg-phantom" -o "$S/bad5" --known-warp --warp-amplitude 80
 check_error 2 "$S/bad6" -- "$BIN/reg-phantom" -o "$S/bad6" --no-such-option
 check_error 2 "$S/bad7" -- "$BIN/reg-phantom" -o "$S/bad7" --known-warp --render bicubic
+check_error 1 "$S/bad8" -- "$BIN/reg-phantom" -o "$S/bad8" --known-warp --warp-border-motion 1000
 check_error 1 "$S/x.png" -- "$BIN/reg-snapshot" "$S/missing.nii.gz" -o "$S/x.png"
 check_error 1 "$S/x.png" -- "$BIN/reg-snapshot" "$S/ph/prone.nii.gz" -o "$S/x.png" --plane oblique
 check_error 1 "$S/x.png" -- "$BIN/reg-snapshot" "$S/ph/prone.nii.gz" -o "$S/x.png" --at 0 0 900

@@ -260,6 +260,45 @@ TEST(KnownWarp, ZeroAmplitudeIsTheIdentity) {
   EXPECT_EQ(w.inverse(x), x);
 }
 
+// border_motion_mm (session 13): one more step, a Wendland bump centred in the field of view of
+// radius three half-diagonals along (1, -0.6, 0.8)/|.|, on top of the default warp (which vanishes
+// at the field of view's borders). Its weight is 1 at the centre and (2/3)^4 (4/3 + 1) = 0.461 at the
+// corners; the other steps are kept as they were; the inverse still holds; NaN and an amplitude that
+// could fold are refused.
+TEST(KnownWarp, BorderMotionMovesTheFieldOfViewsBorders) {
+  const BreastPhantomModel m(small_params());
+  KnownWarpParams wp;
+  wp.amplitude_mm = 12;
+  const KnownWarp base = KnownWarp::for_phantom(m, wp);
+  wp.border_motion_mm = 2;
+  const KnownWarp moved = KnownWarp::for_phantom(m, wp);
+  ASSERT_EQ(moved.steps().size(), base.steps().size() + 1);
+  for (std::size_t i = 0; i < base.steps().size(); ++i) EXPECT_EQ(moved.steps()[i].amplitude, base.steps()[i].amplitude);
+  const Eigen::Vector3d dir = Eigen::Vector3d(1, -0.6, 0.8).normalized();
+  const Eigen::Vector3d lo = m.fov_min(), hi = m.fov_max(), centre = 0.5 * (lo + hi);
+  const double radius = 1.5 * (hi - lo).norm();
+  auto wendland = [](double q) { return q < 1 ? std::pow(1 - q, 4) * (4 * q + 1) : 0.0; };
+  for (int c = 0; c < 8; ++c) {
+    const Eigen::Vector3d x((c & 1) ? hi[0] : lo[0], (c & 2) ? hi[1] : lo[1], (c & 4) ? hi[2] : lo[2]);
+    const Eigen::Vector3d y = base.apply(x);  // the last step acts on the default warp's output
+    const Eigen::Vector3d d = moved.apply(x) - y;
+    const double w = wendland((y - centre).norm() / radius);
+    EXPECT_NEAR(w, 0.461, 0.02) << c;  // a corner: a third of the radius out
+    EXPECT_LT((d - 2 * w * dir).norm(), 1e-12) << c;
+    EXPECT_LT((moved.inverse(moved.apply(x)) - x).norm(), 1e-6);
+  }
+  const Eigen::Vector3d dc = moved.apply(centre) - base.apply(centre);
+  EXPECT_GT(dc.norm(), 1.9);
+  EXPECT_LE(dc.norm(), 2.0 + 1e-12);
+  EXPECT_EQ(moved.steps().back().amplitude, 2 * dir);
+  EXPECT_TRUE(std::isfinite(moved.jacobian(centre).determinant()));
+  EXPECT_EQ(wp.to_json()["border_motion_mm"].get<double>(), 2);
+  wp.border_motion_mm = std::nan("");
+  EXPECT_THROW(KnownWarp::for_phantom(m, wp), Error);
+  wp.border_motion_mm = 1000;  // could fold
+  EXPECT_THROW(KnownWarp::for_phantom(m, wp), Error);
+}
+
 TEST(KnownWarp, ExtremesGiveClearErrors) {
   const BreastPhantomModel m(small_params());
   KnownWarpParams wp;

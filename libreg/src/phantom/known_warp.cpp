@@ -82,7 +82,7 @@ nlohmann::json KnownWarpParams::to_json() const {
   return {{"amplitude_mm", amplitude_mm}, {"lateral_fraction", lateral_fraction}, {"cranial_fraction", cranial_fraction},
           {"sag_support_fraction", sag_support_fraction}, {"random_bumps", random_bumps}, {"bump_fraction", bump_fraction}, {"bump_radius_mm", bump_radius_mm},
           {"seed", seed}, {"max_step_lipschitz", max_step_lipschitz}, {"inverse_tolerance_mm", inverse_tolerance_mm},
-          {"inverse_max_iterations", inverse_max_iterations}};
+          {"inverse_max_iterations", inverse_max_iterations}, {"border_motion_mm", border_motion_mm}};
 }
 
 KnownWarp::KnownWarp(std::vector<Step> steps) : steps_(std::move(steps)) {
@@ -104,6 +104,8 @@ KnownWarp KnownWarp::for_phantom(const BreastPhantomModel& model, const KnownWar
     fail("known warp: max step Lipschitz constant must be in (0, 0.9]");
   if (params.random_bumps < 0 || params.random_bumps > 100) fail("known warp: random bumps must be in [0, 100]");
   if (!(params.bump_radius_mm > 0)) fail("known warp: bump radius must be positive");
+  if (!std::isfinite(params.border_motion_mm))
+    fail("known warp: border motion must be finite (mm), got " + std::to_string(params.border_motion_mm));
   if (!(std::isfinite(params.sag_support_fraction) && params.sag_support_fraction > 0))
     fail("known warp: sag support fraction must be positive");
   if (!std::isfinite(params.lateral_fraction) || !std::isfinite(params.cranial_fraction) ||
@@ -161,7 +163,17 @@ KnownWarp KnownWarp::for_phantom(const BreastPhantomModel& model, const KnownWar
     steps.push_back(bump);
     ++b;
   }
-  KnownWarp warp(steps);
+  if (params.border_motion_mm != 0) {
+    Step border;  // Kind::Bump
+    border.centre = 0.5 * (model.fov_min() + model.fov_max());
+    border.radii = Eigen::Vector3d::Constant(1.5 * (model.fov_max() - model.fov_min()).norm());  // 3 half-diagonals
+    border.amplitude = params.border_motion_mm * Eigen::Vector3d(1, -0.6, 0.8).normalized();
+    if (!(border.lipschitz() < 1))
+      fail("known warp: border motion " + std::to_string(params.border_motion_mm) + " mm could fold (Lipschitz bound " +
+           std::to_string(border.lipschitz()) + " >= 1)");
+    steps.push_back(border);
+  }
+  KnownWarp warp(steps);  // refuses a step that could fold
   warp.tolerance_mm = params.inverse_tolerance_mm;
   warp.max_iterations = params.inverse_max_iterations;
   return warp;

@@ -56,6 +56,12 @@ struct KnownWarpParams {
   double max_step_lipschitz = 0.4;   // L_i cap per step, in (0, 0.9]
   double inverse_tolerance_mm = 1e-9;
   int inverse_max_iterations = 50;   // Newton iterations per step
+  // A last step that moves the field of view's borders, where the steps above vanish (session 13):
+  // a Wendland bump of this amplitude (mm) along (1, -0.6, 0.8)/|.|, centred in the field of view,
+  // of radius three half-diagonals. Its weight is 1 at the centre, 0.7-0.8 at the faces' middles and
+  // 0.46 at the corners: 2 mm moves the border slabs 1.3-1.6 mm. 0: none. An amplitude that could
+  // fold is refused (Lipschitz bound 2.11 |a| / radius >= 1: about 210 mm for the default phantom).
+  double border_motion_mm = 0;
 
   nlohmann::json to_json() const;
 };
