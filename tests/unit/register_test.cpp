@@ -1017,6 +1017,64 @@ TEST(Lbfgs, MinimisesAnIllConditionedQuadraticExactly) {
   EXPECT_LT(error(xl), 0.5 * error(xc)) << "L-BFGS " << error(xl) << ", CG " << error(xc);
 }
 
+// Why each minimiser stopped (CgResult::stop_reason, in every level report): a converged
+// quadratic (a converging reason), the iteration cap (not converged), a non-finite energy at the
+// start (not converged), and a zero gradient at the minimum.
+TEST(Lbfgs, BothMinimisersReportWhyTheyStopped) {
+  const int n = 6;
+  auto value_grad = [&](const std::vector<double>& x, std::vector<double>& g) {
+    g.resize(n);
+    double f = 0;
+    for (int i = 0; i < n; ++i) {
+      g[i] = (i + 1) * (x[i] - 1);
+      f += 0.5 * (i + 1) * (x[i] - 1) * (x[i] - 1);
+    }
+    return f;
+  };
+  auto value = [&](const std::vector<double>& x) {
+    std::vector<double> g;
+    return value_grad(x, g);
+  };
+  detail::CgParams p;
+  p.max_iterations = 500;
+  p.max_step = 1;
+  p.min_step = 1e-9;
+  p.tolerance = 1e-10;
+  p.block = 3;
+  auto converging = [](const std::string& r) {
+    return r == "relative decrease" || r == "no descent" || r == "zero gradient";
+  };
+  for (const bool lbfgs : {false, true}) {
+    auto run = [&](std::vector<double>& x, const auto& v, const auto& vg) {
+      return lbfgs ? detail::minimise_lbfgs(x, v, vg, p, 5) : detail::minimise_cg(x, v, vg, p);
+    };
+    std::vector<double> x(n, 0.0);
+    p.max_iterations = 500;
+    const auto done = run(x, value, value_grad);
+    EXPECT_TRUE(done.converged);
+    EXPECT_TRUE(converging(done.stop_reason)) << lbfgs << " " << done.stop_reason;
+    p.max_iterations = 2;
+    std::vector<double> y(n, 0.0);
+    const auto capped = run(y, value, value_grad);
+    EXPECT_FALSE(capped.converged);
+    EXPECT_EQ(capped.stop_reason, "iteration cap") << lbfgs;
+    p.max_iterations = 500;
+    std::vector<double> z(n, 0.0);
+    auto nan_vg = [&](const std::vector<double>&, std::vector<double>& g) {
+      g.assign(n, 0.0);
+      return std::nan("");
+    };
+    auto nan_v = [&](const std::vector<double>&) { return std::nan(""); };
+    const auto broken = run(z, nan_v, nan_vg);
+    EXPECT_FALSE(broken.converged);
+    EXPECT_EQ(broken.stop_reason, "non-finite energy") << lbfgs;
+    std::vector<double> at_min(n, 1.0);
+    const auto still = run(at_min, value, value_grad);
+    EXPECT_TRUE(still.converged);
+    EXPECT_EQ(still.stop_reason, "zero gradient") << lbfgs;
+  }
+}
+
 TEST(Lbfgs, SolvesRosenbrockAndReportsTheIterationCap) {
   // Extended Rosenbrock in 6 unknowns: minimum 0 at (1, …, 1); start (−1.2, 1, …).
   const int n = 6;
@@ -1054,6 +1112,7 @@ TEST(Lbfgs, SolvesRosenbrockAndReportsTheIterationCap) {
   std::vector<double> y = x0;
   const auto capped = detail::minimise_lbfgs(y, value, value_grad, p, 5);
   EXPECT_FALSE(capped.converged);
+  EXPECT_EQ(capped.stop_reason, "iteration cap");
   EXPECT_EQ(capped.iterations, 3);
   EXPECT_LT(capped.value, value(x0));
   for (int i = 0; i < n; i += 3) {

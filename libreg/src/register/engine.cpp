@@ -1089,6 +1089,7 @@ nlohmann::json level_report(int l, const ImageF& level, std::size_t samples, con
           {"iterations", cr.iterations},
           {"evaluations", cr.evaluations},
           {"converged", cr.converged},
+          {"stop_reason", cr.stop_reason},
           {"gradient_norm", cr.gradient_norm},
           {similarity + "_before", s0},
           {similarity + "_after", s1},
@@ -1142,7 +1143,10 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
   bool steepest = true;
   RelativeDecreaseStop stop(p.tolerance);
   for (int it = 0; it < p.max_iterations; ++it) {
-    if (!std::isfinite(f)) break;
+    if (!std::isfinite(f)) {
+      res.stop_reason = "non-finite energy";
+      break;
+    }
     // Polak–Ribière direction (β clipped at 0 = automatic restart).
     double beta = 0;
     if (!steepest && !g_prev.empty()) {
@@ -1166,6 +1170,7 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
     const double maxlen = largest_block_length(d, p.block);
     if (!(maxlen > 0)) {
       res.converged = true;
+      res.stop_reason = "zero gradient";
       break;
     }
     std::vector<double> dn(n);
@@ -1197,6 +1202,7 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
     if (total <= 0) {
       if (beta == 0) {  // steepest descent cannot improve: converged
         res.converged = true;
+        res.stop_reason = "no descent";
         break;
       }
       steepest = true;  // restart CG once
@@ -1217,6 +1223,7 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
     if (after_step) after_step(it, f);
     if (stop.converged(f_old, f)) {
       res.converged = true;
+      res.stop_reason = "relative decrease";
       break;
     }
   }
@@ -1244,7 +1251,10 @@ CgResult minimise_lbfgs(std::vector<double>& x, const std::function<double(const
   ++res.evaluations;
   RelativeDecreaseStop stop(p.tolerance);
   for (int it = 0; it < p.max_iterations; ++it) {
-    if (!std::isfinite(f)) break;
+    if (!std::isfinite(f)) {
+      res.stop_reason = "non-finite energy";
+      break;
+    }
     const bool steepest = S.empty();
     // Two-loop recursion: d = −H g.
     q = g;
@@ -1271,6 +1281,7 @@ CgResult minimise_lbfgs(std::vector<double>& x, const std::function<double(const
     const double len = largest_block_length(d, p.block);
     if (!(len > 0) || !(slope < 0)) {
       res.converged = true;  // zero gradient
+      res.stop_reason = "zero gradient";
       break;
     }
     // Steepest descent: scaled to p.max_step; quasi-Newton: the unit step, capped at p.max_step.
@@ -1318,6 +1329,7 @@ CgResult minimise_lbfgs(std::vector<double>& x, const std::function<double(const
     if (!accepted) {
       if (steepest) {  // even the steepest descent cannot decrease f at p.min_step: converged
         res.converged = true;
+        res.stop_reason = "no descent";
         break;
       }
       S.clear(), Y.clear(), rho.clear();  // restart once from the steepest descent
@@ -1347,6 +1359,7 @@ CgResult minimise_lbfgs(std::vector<double>& x, const std::function<double(const
     if (after_step) after_step(it, f);
     if (stop.converged(f_old, f)) {
       res.converged = true;
+      res.stop_reason = "relative decrease";
       break;
     }
   }

@@ -227,6 +227,11 @@ struct CgResult {
   int iterations = 0;
   int evaluations = 0;
   bool converged = false;
+  // Why the minimiser stopped: "relative decrease" (below the tolerance three times in a row), "no
+  // descent" (the steepest descent gains nothing at the smallest step), "zero gradient" (all three:
+  // converged), "iteration cap" or "non-finite energy" (not converged); the FFD's levels also
+  // "no iterations asked" (max_iterations 0).
+  std::string stop_reason = "iteration cap";
   double value = 0;
   double gradient_norm = 0;   // largest block (node) length of the gradient at the end
 };

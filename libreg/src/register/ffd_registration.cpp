@@ -877,6 +877,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
       cr = minimise(energy, after);
     } else {
       cr.converged = true;
+      cr.stop_reason = "no iterations asked";
       cr.value = e0;
     }
     const double e1 = energy.value(x);
