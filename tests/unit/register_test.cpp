@@ -972,6 +972,28 @@ TEST(FfdRegistration, AutoOverlapFixesTheDomainWithAMarginByTheGrids) {
   EXPECT_LT(e_auto, 0.6 * e_drop);  // drop 0.043 mm when written
 }
 
+namespace {
+// The minimiser tests' settings (blocks of 3 coordinates, as the FFD's control points) and the
+// value-only view of a value-and-gradient function.
+detail::CgParams minimiser_params(int max_iterations, double max_step, double min_step, double tolerance) {
+  detail::CgParams p;
+  p.max_iterations = max_iterations;
+  p.max_step = max_step;
+  p.min_step = min_step;
+  p.tolerance = tolerance;
+  p.block = 3;
+  return p;
+}
+
+template <class ValueGrad>
+auto value_only(const ValueGrad& value_grad) {
+  return [&value_grad](const std::vector<double>& x) {
+    std::vector<double> g;
+    return value_grad(x, g);
+  };
+}
+}  // namespace
+
 // L-BFGS (detail::minimise_lbfgs) on analytic problems, in the FFD's units: blocks of 3
 // coordinates (a control point), steps in mm capped at max_step.
 TEST(Lbfgs, MinimisesAnIllConditionedQuadraticExactly) {
@@ -997,12 +1019,7 @@ TEST(Lbfgs, MinimisesAnIllConditionedQuadraticExactly) {
     for (int i = 0; i < n; ++i) e = std::max(e, std::abs(x[i] - c[i]));
     return e;
   };
-  detail::CgParams p;
-  p.max_iterations = 1000;
-  p.max_step = 2;
-  p.min_step = 1e-9;
-  p.tolerance = 1e-12;
-  p.block = 3;
+  detail::CgParams p = minimiser_params(1000, 2, 1e-9, 1e-12);
   std::vector<double> x(n, 0.0);
   const auto r = detail::minimise_lbfgs(x, value, value_grad, p, 7);
   EXPECT_TRUE(r.converged);
@@ -1031,16 +1048,8 @@ TEST(Lbfgs, BothMinimisersReportWhyTheyStopped) {
     }
     return f;
   };
-  auto value = [&](const std::vector<double>& x) {
-    std::vector<double> g;
-    return value_grad(x, g);
-  };
-  detail::CgParams p;
-  p.max_iterations = 500;
-  p.max_step = 1;
-  p.min_step = 1e-9;
-  p.tolerance = 1e-10;
-  p.block = 3;
+  const auto value = value_only(value_grad);
+  detail::CgParams p = minimiser_params(500, 1, 1e-9, 1e-10);
   auto converging = [](const std::string& r) {
     return r == "relative decrease" || r == "no descent" || r == "zero gradient";
   };
@@ -1089,16 +1098,8 @@ TEST(Lbfgs, SolvesRosenbrockAndReportsTheIterationCap) {
     }
     return f;
   };
-  auto value = [&](const std::vector<double>& x) {
-    std::vector<double> g;
-    return value_grad(x, g);
-  };
-  detail::CgParams p;
-  p.max_iterations = 1000;
-  p.max_step = 1;
-  p.min_step = 1e-12;
-  p.tolerance = 1e-15;
-  p.block = 3;
+  const auto value = value_only(value_grad);
+  detail::CgParams p = minimiser_params(1000, 1, 1e-12, 1e-15);
   std::vector<double> x0(n);
   for (int i = 0; i < n; i += 2) x0[i] = -1.2, x0[i + 1] = 1;
   std::vector<double> x = x0;
