@@ -52,11 +52,15 @@ log() { echo "mri2mri: $*" >&2; }
 
 # Speed-accuracy presets: voxel size, truth and model FE cell sizes (mm), FFD settings, optimiser budget.
 case "$preset" in
-  ci)   VOXEL="4 4 6";     TRUTH_CELL=10; CELL=15; FFD_ARGS="--spacing 16 --levels 2 --metric ncc --max-iterations 30"; SHAPE_EVAL=8;  MAXEVAL=5 ;;
-  demo) VOXEL="3 3 5";     TRUTH_CELL=7;  CELL=8;  FFD_ARGS="--spacing 12 --levels 3 --metric ncc --max-iterations 40"; SHAPE_EVAL=14; MAXEVAL=20 ;;
-  full) VOXEL="1.5 1.5 2.5"; TRUTH_CELL=5; CELL=7; FFD_ARGS="--spacing 10 --levels 3 --metric ncc --max-iterations 80"; SHAPE_EVAL=20; MAXEVAL=25 ;;
+  ci)   VOXEL="4 4 6";     TRUTH_CELL=10; CELL=15; FFD_ARGS="--spacing 16 --levels 2 --metric ncc --max-iterations 30 --overlap drop"; SHAPE_EVAL=8;  MAXEVAL=5 ;;
+  demo) VOXEL="3 3 5";     TRUTH_CELL=7;  CELL=8;  FFD_ARGS="--spacing 12 --levels 3 --metric ncc --max-iterations 40 --overlap drop"; SHAPE_EVAL=14; MAXEVAL=20 ;;
+  full) VOXEL="1.5 1.5 2.5"; TRUTH_CELL=5; CELL=7; FFD_ARGS="--spacing 10 --levels 3 --metric ncc --max-iterations 80 --overlap drop"; SHAPE_EVAL=20; MAXEVAL=25 ;;
   *) echo "mri2mri.sh: unknown preset $preset" >&2; exit 2 ;;
 esac
+# --overlap drop (reg-ffd's auto before session 13): the volunteers' images share one grid and their
+# FE motion is zero at the field of view's borders, and with drop the demo's θ* meets the 5 % goal
+# without the extra deformation (v2 −3.9 / +3.0 %; with fixed-domain −6.1 / +4.0 %, at T_r figures
+# within 0.01 mm: the search lands differently on a noisy Φ_MSE; docs/mri2mri.md, session 13).
 # NCC, not the seed's NMI (same T2 contrast in prone and supine). NMI used to stall on these pairs
 # (trilinear sampling); since cubic sampling it registers them, but re-measured on the demo preset
 # (session 5, docs/mri2mri.md) it lands v2 at -10 % / +6.7 % against NCC's -2.1 % / +2.0 %.

@@ -24,7 +24,7 @@
 //       --pv-step MM: the largest partial-volume sub-sample spacing of both renders (default: the phantom's, 1 mm; at least 2 sub-samples per axis);
 //       --global-bump MM: one more step after the known warp, a smooth bump of MM mm along
 //       (1, −0.6, 0.8)/|·| centred in the field of view, a Wendland bump of radius three half-diagonals
-//       (weight 1 at the centre, 0.7–0.8 at the middles of the faces, 0.45 at the corners): the motion no longer vanishes at the field of view's
+//       (weight 1 at the centre, 0.7–0.8 at the middles of the faces, 0.46 at the corners): the motion no longer vanishes at the field of view's
 //       borders, as between two real scans (the default warp is confined to the breast; a rule that
 //       leaves the border slabs to the prior gains from that; docs/register.md, session 12; since
 //       session 13 the known warp's own KnownWarpParams::border_motion_mm, reg-phantom
