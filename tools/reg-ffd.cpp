@@ -46,13 +46,13 @@ int main(int argc, char** argv) {
                       "Automatic spacing: at least this many of the fixed image's coarsest voxel axis (0: none; "
                       "--preset quick: 2)")
       ->check(CLI::NonNegativeNumber);
-  std::string preset = "default";
+  std::string preset = "auto";
   tool.app.add_option("--preset", preset,
-                      "Settings along the speed-accuracy trade: default, or quick (--max-samples-per-control-point 32 "
-                      "--sample-gradient-weight 1 --spacing-floor 2; for images of a million voxels and more, "
-                      "docs/register.md). Options given explicitly override the preset's")
+                      "Settings along the speed-accuracy trade: default, quick (--max-samples-per-control-point 32 "
+                      "--sample-gradient-weight 1 --spacing-floor 2), or auto (quick for a fixed image of a million "
+                      "voxels and more, default below; docs/register.md). Options given explicitly override the preset's")
       ->capture_default_str()
-      ->check(CLI::IsMember({"default", "quick"}));
+      ->check(CLI::IsMember({"auto", "default", "quick"}));
   tool.app.add_option("--levels", p.levels, "Pyramid/lattice levels")->capture_default_str()->check(CLI::Range(1, 8));
   tool.app.add_option("--bending", p.bending, "Bending-energy weight in mm² (default: by metric, nmi 300, ncc 10, ssd 3; normalised: 450)")
       ->check(CLI::NonNegativeNumber);
@@ -118,7 +118,8 @@ int main(int argc, char** argv) {
     const reg::ImageF moving = reg::read_image(moving_path);
     similarity.apply(p);
     // The preset's values for the options not given on the command line.
-    const reg::FfdParams preset_params = reg::ffd_preset_params(reg::parse_ffd_preset(preset));
+    const reg::FfdPreset preset_applied = reg::ffd_resolve_preset(reg::parse_ffd_preset(preset), fixed.geometry);
+    const reg::FfdParams preset_params = reg::ffd_preset_params(preset_applied);
     if (!tool.app.count("--max-samples-per-control-point"))
       p.max_samples_per_control_point = preset_params.max_samples_per_control_point;
     if (!tool.app.count("--sample-gradient-weight")) p.sample_gradient_weight = preset_params.sample_gradient_weight;
@@ -147,6 +148,9 @@ int main(int argc, char** argv) {
     const double folded = r.report.details["folded_fraction"].get<double>();
     if (folded > 0) tool.note("warning: " + std::to_string(folded * 100) + " % of the fixed voxels are folded (det J <= 0)");
     if (!r.report.converged) tool.note("iteration cap reached before convergence at some level");
-    tool.report({{"fixed", fixed_path}, {"moving", moving_path}, {"preset", preset}, {"registration", r.report.to_json()}});
+    tool.report({{"fixed", fixed_path}, {"moving", moving_path}, {"preset", preset},
+                 {"preset_applied", reg::ffd_preset_name(preset_applied)},
+                 {"fixed_voxels", fixed.geometry.voxel_count()},
+                 {"registration", r.report.to_json()}});
   });
 }

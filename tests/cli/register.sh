@@ -94,7 +94,11 @@ r = json.load(open('ffd5.json')); d = r['registration']['details']
 assert d['max_samples_per_control_point'] == 8 and d['sample_gradient_weight'] == 0.5, d
 assert d['spacing_floor_coarsest_voxels'] == 3 and d['spacing_mm'] == 10, d
 d = json.load(open('ffd2.json'))
-assert d['preset'] == 'default' and d['registration']['details']['spacing_floor_coarsest_voxels'] == 0, d
+# --preset auto (the default): under a million fixed voxels it applies the default's values.
+assert d['preset'] == 'auto' and d['preset_applied'] == 'default' and d['fixed_voxels'] < 1000000, d
+assert d['registration']['details']['spacing_floor_coarsest_voxels'] == 0, d
+q = json.load(open('ffd4.json'))
+assert q['preset_applied'] == 'quick' and q['fixed_voxels'] == d['fixed_voxels'], q   # named: applied as named
 PY
 expect_fail "preset" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --preset fast --output-field bad.nii.gz
 expect_fail "spacing-floor" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --spacing-floor -1 --output-field bad.nii.gz

@@ -1283,8 +1283,26 @@ TEST(FfdRegistration, PresetsSetTheirValuesAndNamesRoundTrip) {
   EXPECT_EQ(q.bins, ref.bins);
   EXPECT_EQ(q.levels, ref.levels);
   EXPECT_EQ(q.spacing_mm, ref.spacing_mm);
-  for (FfdPreset p : {FfdPreset::Default, FfdPreset::Quick}) EXPECT_EQ(parse_ffd_preset(ffd_preset_name(p)), p);
+  for (FfdPreset p : {FfdPreset::Default, FfdPreset::Quick, FfdPreset::Auto}) EXPECT_EQ(parse_ffd_preset(ffd_preset_name(p)), p);
   EXPECT_THROW(parse_ffd_preset("fast"), Error);
+  EXPECT_THROW(ffd_preset_params(FfdPreset::Auto), Error);  // it depends on the fixed image
+}
+
+// Auto is quick from a million fixed voxels up, whatever the spacing; the named presets stay as named.
+TEST(FfdRegistration, AutoPresetIsQuickFromAMillionFixedVoxels) {
+  Geometry g;
+  g.spacing = Eigen::Vector3d(0.684, 0.684, 2.5);
+  g.size = {100, 100, 100};
+  ASSERT_EQ(g.voxel_count(), kFfdQuickPresetMinVoxels);
+  EXPECT_EQ(ffd_resolve_preset(FfdPreset::Auto, g), FfdPreset::Quick);
+  EXPECT_EQ(ffd_resolve_preset(FfdPreset::Default, g), FfdPreset::Default);
+  g.size = {100, 100, 99};
+  EXPECT_EQ(ffd_resolve_preset(FfdPreset::Auto, g), FfdPreset::Default);
+  EXPECT_EQ(ffd_resolve_preset(FfdPreset::Quick, g), FfdPreset::Quick);
+  g.size = {96, 90, 57};    // the 2 mm phantom pair: 0.49M voxels
+  EXPECT_EQ(ffd_resolve_preset(FfdPreset::Auto, g), FfdPreset::Default);
+  g.size = {139, 132, 57};  // the 1.368 mm one: 1.05M
+  EXPECT_EQ(ffd_resolve_preset(FfdPreset::Auto, g), FfdPreset::Quick);
 }
 
 // The bending energy at the nodes, analytically: coefficients sampled from u = (a x², b x z, 0)

@@ -666,15 +666,29 @@ std::string ffd_spacing_rule(const FfdParams& p) {
 }
 }  // namespace
 
-const char* ffd_preset_name(FfdPreset p) { return p == FfdPreset::Quick ? "quick" : "default"; }
+const char* ffd_preset_name(FfdPreset p) {
+  switch (p) {
+    case FfdPreset::Quick: return "quick";
+    case FfdPreset::Auto: return "auto";
+    case FfdPreset::Default: break;
+  }
+  return "default";
+}
 
 FfdPreset parse_ffd_preset(const std::string& name) {
   if (name == "default") return FfdPreset::Default;
   if (name == "quick") return FfdPreset::Quick;
-  fail("unknown FFD preset '" + name + "' (default, quick)");
+  if (name == "auto") return FfdPreset::Auto;
+  fail("unknown FFD preset '" + name + "' (default, quick, auto)");
+}
+
+FfdPreset ffd_resolve_preset(FfdPreset preset, const Geometry& fixed) {
+  if (preset != FfdPreset::Auto) return preset;
+  return fixed.voxel_count() >= kFfdQuickPresetMinVoxels ? FfdPreset::Quick : FfdPreset::Default;
 }
 
 FfdParams ffd_preset_params(FfdPreset preset) {
+  if (preset == FfdPreset::Auto) fail("ffd_preset_params: the auto preset depends on the fixed image; resolve it first (ffd_resolve_preset)");
   FfdParams p;
   if (preset == FfdPreset::Quick) {
     p.max_samples_per_control_point = 32;

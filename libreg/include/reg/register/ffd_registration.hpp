@@ -208,10 +208,17 @@ FfdOverlapRule ffd_resolve_overlap(const FfdParams& p, const Geometry& fixed, co
 // and on the moving grid half a voxel off 0.213 ; 0.433 -> 0.205 ; 0.453 mm: a setting for images of
 // a million voxels and more. Below 32 samples per control point the multimodal coarse level fails
 // (16 at 0.684 mm: 1.5-1.8 mm on 2 of 3 seeds).
-enum class FfdPreset { Default, Quick };
+// Auto (reg-ffd's default since session 14): Quick for a fixed image of at least
+// kFfdQuickPresetMinVoxels voxels, Default below, where the caps hardly bind. Measured with session
+// 13's overlap rule (seeds 1-5, docs/register.md session 14): the phantom pairs at 1.368 mm are 1.05M
+// voxels, at 0.684 mm 4.2M (both: quick), at 2 mm 0.49M (default).
+enum class FfdPreset { Default, Quick, Auto };
+inline constexpr std::size_t kFfdQuickPresetMinVoxels = 1'000'000;
 const char* ffd_preset_name(FfdPreset p);
-FfdPreset parse_ffd_preset(const std::string& name);  // "default" | "quick"; throws reg::Error otherwise
-// The FfdParams of a preset (Default: FfdParams{}).
+FfdPreset parse_ffd_preset(const std::string& name);  // "default" | "quick" | "auto"; throws reg::Error otherwise
+// Auto resolved against the fixed image's grid (Default or Quick); the others unchanged.
+FfdPreset ffd_resolve_preset(FfdPreset preset, const Geometry& fixed);
+// The FfdParams of a resolved preset (Default: FfdParams{}); Auto throws (resolve it first).
 FfdParams ffd_preset_params(FfdPreset preset);
 
 struct FfdResult {
