@@ -54,7 +54,7 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::IsMember({"auto", "default", "quick"}));
   tool.app.add_option("--levels", p.levels, "Pyramid/lattice levels")->capture_default_str()->check(CLI::Range(1, 8));
-  tool.app.add_option("--bending", p.bending, "Bending-energy weight in mm² (default: by metric, nmi 300, ncc 10, ssd 3; normalised: 450)")
+  tool.app.add_option("--bending", p.bending, "Bending-energy weight in mm² (default: by metric, nmi 600, ncc 10, ssd 3; normalised: 450)")
       ->check(CLI::NonNegativeNumber);
   tool.app.add_option("--bending-coarsest", p.bending_coarsest, "Bending weight at the coarsest level (default: --bending; normalised: 600)")
       ->check(CLI::NonNegativeNumber);

@@ -93,17 +93,17 @@ TEST(FfdPhantom, RecoversTheKnownWarpInsideTheBreast) {
   std::printf("mono-modal: RMSE %.3f mm (max %.3f, before %.3f) in %.1f s, det J min %.3f\n", e.rmse, e.max, e.before,
               r.report.seconds, r.report.details["jacobian_min"].get<double>());
   EXPECT_LE(e.rmse, 0.3);   // issue 4's acceptance
-  // Regression guard: measured 0.248 mm (phantom seeds 2, 3: 0.199, 0.243) with session 13's overlap
-  // rule (fixed-domain on one grid too); 0.196 mm with sessions 6-12's drop, which is better only
-  // while the borders do not move (docs/register.md, session 13).
-  EXPECT_LE(e.rmse, 0.27);
+  // Regression guard: measured 0.185 mm (phantom seeds 2-5: 0.202, 0.187, 0.215, 0.212) with
+  // session 14's NMI bending 600; 0.248 mm with 300 and session 13's overlap rule (docs/register.md).
+  EXPECT_LE(e.rmse, 0.21);
   EXPECT_GT(r.report.details["jacobian_min"].get<double>(), 0);
   EXPECT_EQ(r.report.details["folded_fraction"].get<double>(), 0);
 }
 
 // Many bins (session 9): 128 at every level stalled the coarse levels on this pair (1.99 mm, reported
 // converged); with the coarse levels at coarse_bins (64) it recovers like the default (measured
-// 0.230 mm before session 13, 0.220 mm with its overlap rule; 256 bins: 0.218 before).
+// 0.230 mm before session 13, 0.220 mm with its overlap rule, 0.213 with session 14's bending 600;
+// 256 bins: 0.218 before).
 TEST(FfdPhantom, ManyBinsAtTheFinestLevelStillRecoverTheWarp) {
   const auto& f = fixture();
   FfdParams p;
@@ -116,7 +116,8 @@ TEST(FfdPhantom, ManyBinsAtTheFinestLevelStillRecoverTheWarp) {
 }
 
 // The quick preset (session 11) on the acceptance pair: at 2 mm its caps hardly bind, so it must
-// recover the warp like the default (measured 0.239 mm; docs/register.md).
+// recover the warp like the default (measured 0.203 mm; 0.239 with session 13's bending 300;
+// docs/register.md).
 TEST(FfdPhantom, QuickPresetRecoversTheKnownWarp) {
   const auto& f = fixture();
   const auto r = FfdRegistration(ffd_preset_params(FfdPreset::Quick)).run(f.warped.image, f.phantom.image, null_progress());
@@ -128,9 +129,9 @@ TEST(FfdPhantom, QuickPresetRecoversTheKnownWarp) {
 }
 
 // Issue 4: the multi-modal RMSE within 1.5x of the mono-modal one. Measured (defaults, this
-// pair): 0.290 vs 0.248 mm, 1.17x (session 13's overlap rule; drop: 0.258 vs 0.196, 1.32x); phantom
-// seeds 2-5 (bench-ffd prepare --seed): 1.33x, 1.14x, 2.03x, 1.26x — the ratio is met on the
-// acceptance pair (seed 1), not on every seed (docs/register.md).
+// pair): 0.266 vs 0.185 mm, 1.44x (session 14's NMI bending 600; session 13's 300: 0.290 vs 0.248,
+// 1.17x); phantom seeds 2-5 (bench-ffd prepare --seed): 1.27x, 1.49x, 1.35x, 1.17x — met on every
+// seed since session 14 (docs/register.md).
 TEST(FfdPhantom, MultiModalWithANonMonotonicRemap) {
   const auto& f = fixture();
   const auto r = FfdRegistration().run(f.warped.image, f.second_contrast, null_progress());

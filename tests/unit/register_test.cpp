@@ -547,7 +547,8 @@ TEST(FfdRegistration, NormalisedDataTermIsIndependentOfTheMetricScale) {
   n.normalise_metric = MetricNormalisation::On;
   EXPECT_EQ(ffd_bending_weight(n), 450);
   EXPECT_EQ(ffd_bending_coarsest_weight(n), 600);
-  EXPECT_EQ(ffd_bending_coarsest_weight(FfdParams{}), 300);
+  EXPECT_EQ(ffd_bending_coarsest_weight(FfdParams{}), 600);  // NMI's default (session 14)
+  EXPECT_EQ(ffd_bending_weight(FfdParams{}), 600);
   p.metric_weight = 0;
   EXPECT_THROW(FfdRegistration(p).run(c.fixed, c.moving, null_progress()), Error);
 }

@@ -624,16 +624,20 @@ constexpr double kReferenceGradient = 1e-4;
 // Bending weights of the normalised data term: one pair for every metric and image pair, the
 // best of a sweep on the analytic phantom pairs, seeds 1-3 (docs/register.md, session 4b).
 constexpr double kNormalisedBending = 450, kNormalisedBendingCoarsest = 600;
+// NMI's default weight: 300 in sessions 4-13; 600 since session 14, measured with the fixed-domain
+// overlap rule of session 13 on seeds 1-5 at 2, 1.368 and 0.684 mm, on the offset-grid pairs and on
+// the pairs whose borders move (docs/register.md, session 14): better or level on every group.
+constexpr double kNmiBending = 600;
 
 double ffd_bending_weight(const FfdParams& p) {
   if (p.bending >= 0) return p.bending;
   if (ffd_normalises_metric(p)) return kNormalisedBending;
   switch (p.metric) {
-    case SimilarityMetric::NMI: return 300;
+    case SimilarityMetric::NMI: return kNmiBending;
     case SimilarityMetric::NCC: return 10;
     case SimilarityMetric::SSD: return 3;
   }
-  return 300;
+  return kNmiBending;
 }
 
 double ffd_bending_coarsest_weight(const FfdParams& p) {

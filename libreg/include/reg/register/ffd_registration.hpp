@@ -94,7 +94,8 @@ struct FfdParams {
   // 0.072 mm mono-modal and from 0.265 to 0.156 mm multi-modal (docs/register.md).
   MovingInterpolation interpolation = MovingInterpolation::Cubic;
   // Bending-energy weight in mm² (BE is in mm⁻²); < 0 picks the metric's default, tuned on the
-  // phantom (tests/bench/ffd.sh): NMI 300, NCC 10, SSD 3 (the metrics' scales differ).
+  // phantom (tests/bench/ffd.sh): NMI 600 (300 before session 14), NCC 10, SSD 3 (the metrics'
+  // scales differ).
   double bending = -1;
   // Data-term normalisation: when on, the data term (−NMI, SSD/σ², −NCC) and its gradient are
   // divided by the RMS over control points of its gradient (per mm) at the start of the coarsest
