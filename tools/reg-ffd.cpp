@@ -68,6 +68,10 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   tool.app.add_option("--tolerance", p.tolerance, "Relative energy decrease that ends a level")->capture_default_str()->check(CLI::NonNegativeNumber);
   tool.app.add_option("--finest-tolerance", p.finest_tolerance, "Tolerance of the finest level (default: nmi 1e-4, ssd/ncc --tolerance; the coarser levels use --tolerance)")->check(CLI::NonNegativeNumber);
+  tool.app.add_option("--min-step-fraction", p.min_step_fraction,
+                      "Smallest line-search step as a fraction of the largest (one voxel of the level): a level ends where the steepest descent gains nothing at this step")
+      ->capture_default_str()
+      ->check(CLI::Range(1e-9, 0.5));
   tool.app.add_option("--sampling", p.sampling, "Fraction (0,1] of fixed voxels used")->capture_default_str()->check(CLI::Range(1e-6, 1.0));
   tool.app.add_option("--max-samples", p.max_samples, "Cap on fixed samples per level (0: no cap)")->capture_default_str();
   tool.app.add_option("--max-samples-per-control-point", p.max_samples_per_control_point,

@@ -1187,6 +1187,35 @@ TEST(FfdRegistration, BendingContinuationRunsAStiffStageFirst) {
   EXPECT_THROW(FfdRegistration(p).run(mono.fixed, mono.moving, null_progress()), Error);
 }
 
+TEST(FfdRegistration, MinStepFractionIsWhereALevelStopsForNoDescent) {
+  // A level ends ("no descent") where a steepest-descent trial of min_step_fraction x the largest
+  // step cannot lower the energy: with half a voxel only coarse steps are tried and the level
+  // stops short of where 1e-4 of a voxel gets; a bad fraction is refused.
+  FfdCase mono(32, {2, 2, 2}, false);
+  FfdParams p;
+  p.spacing_mm = 12;
+  p.levels = 1;
+  p.max_iterations = 100;
+  p.tolerance = 0;  // no relative-decrease stop: only the line search ends the level
+  p.finest_tolerance = 0;
+  p.min_step_fraction = 0.5;
+  const auto coarse = FfdRegistration(p).run(mono.fixed, mono.moving, null_progress());
+  p.min_step_fraction = 1e-4;
+  const auto fine = FfdRegistration(p).run(mono.fixed, mono.moving, null_progress());
+  const auto& lc = coarse.report.details["levels"][0];
+  const auto& lf = fine.report.details["levels"][0];
+  EXPECT_EQ(coarse.report.details["min_step_fraction"], 0.5);
+  EXPECT_EQ(lc["stop_reason"], "no descent");
+  EXPECT_LT(lc["iterations"].get<int>(), lf["iterations"].get<int>());
+  EXPECT_GT(lc["energy_after"].get<double>(), lf["energy_after"].get<double>());
+  EXPECT_LT(field_rmse(fine.transform, mono.g, mono.amp, 10), field_rmse(coarse.transform, mono.g, mono.amp, 10));
+  EXPECT_EQ(FfdParams{}.min_step_fraction, kFfdMinStepFraction);
+  for (double bad : {0.0, 1.0, -0.1, std::nan("")}) {
+    p.min_step_fraction = bad;
+    EXPECT_THROW(FfdRegistration(p).run(mono.fixed, mono.moving, null_progress()), Error) << bad;
+  }
+}
+
 TEST(FfdRegistration, ExtremesGiveClearErrors) {
   FfdCase c(24, {2, 2, 2}, false);
   FfdParams p;

@@ -1178,7 +1178,7 @@ CgResult minimise_cg(std::vector<double>& x, const std::function<double(const st
     // Line search along dn, from the best point found so far.
     double total = 0, best = f, s = std::clamp(step, p.min_step, p.max_step);
     if (line) line.begin(x, dn);
-    for (int e = 0; e < 12 && s >= p.min_step; ++e) {
+    for (int e = 0; e < p.max_line_evaluations && s >= p.min_step; ++e) {
       if (total + s > p.max_step) s = p.max_step - total;
       if (s < p.min_step) break;
       double ft;

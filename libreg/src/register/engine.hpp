@@ -222,6 +222,8 @@ struct CgParams {
   double tolerance = 1e-5;    // stop when the relative energy decrease stays below this
   int block = 3;              // direction normalised by its largest block (node) length
   bool stop_at_bracket = true;  // end the line search at the first failure after a success
+  // Trials per CG line search (the FFD: more where its smallest step is below the default's).
+  int max_line_evaluations = 12;
 };
 struct CgResult {
   int iterations = 0;
@@ -248,7 +250,7 @@ struct LineFunction {
 CgParams level_cg(const ImageF& level, int max_iterations, double max_step_voxels, double min_step_fraction,
                   double tolerance, int block);
 // Minimises f over x by Polak–Ribière CG with a NiftyReg-style line search (grow ×1.1 on
-// success, halve on failure, ≤ 12 evaluations per iteration). value_grad(x, g) returns f and
+// success, halve on failure, ≤ p.max_line_evaluations per iteration). value_grad(x, g) returns f and
 // fills g; value(x) returns f only. after_step(iteration, f) may be used for progress. `line`
 // (optional) evaluates the trials instead of value(); the gradient is taken at x0 + t·d as computed
 // here (the same bits as a trial's point, so an energy may reuse that trial's work).

@@ -757,6 +757,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   require(!p.overlap_margin || (*p.overlap_margin >= 0 && std::isfinite(*p.overlap_margin)),
           "ffd: overlap_margin must be >= 0 voxels");
   require(p.max_iterations >= 0, "ffd: max_iterations must be >= 0");
+  require(p.max_step_voxels > 0 && std::isfinite(p.max_step_voxels), "ffd: max_step_voxels must be positive");
+  require(p.min_step_fraction > 0 && p.min_step_fraction < 1, "ffd: min_step_fraction must be in (0, 1)");
   require(p.bending >= 0 && p.linear_elastic >= 0 && p.log_jacobian >= 0, "ffd: penalty weights must be >= 0");
   require(p.metric_weight > 0 && std::isfinite(p.metric_weight), "ffd: metric_weight must be positive");
   require(p.lbfgs_memory >= 1, "ffd: lbfgs_memory must be >= 1");
@@ -864,9 +866,12 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     const auto m0 = energy.last_metric;
     detail::require_overlap(m0, ns_level, "ffd");
 
-    const detail::CgParams cg =
-        detail::level_cg(F, p.max_iterations * (1 << (levels - 1 - l)), p.max_step_voxels, 0.01,
+    detail::CgParams cg =
+        detail::level_cg(F, p.max_iterations * (1 << (levels - 1 - l)), p.max_step_voxels, p.min_step_fraction,
                          l == levels - 1 ? p.finest_tolerance : p.tolerance, 3);
+    // 12 trials (NiftyReg's) down to the default smallest step, two more per halving below it.
+    cg.max_line_evaluations =
+        12 + 2 * std::max(0, static_cast<int>(std::ceil(std::log2(kFfdMinStepFraction / p.min_step_fraction) - 1e-9)));
     const double level_work = static_cast<double>(F.voxels.size()) * (1 << (levels - 1 - l));
     const std::string stage = "level " + std::to_string(l + 1) + "/" + std::to_string(levels);
     progress.update(work_done / work_total, stage);
@@ -992,6 +997,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"max_iterations", p.max_iterations},
                  {"tolerance", p.tolerance},
                  {"finest_tolerance", p.finest_tolerance},
+                 {"max_step_voxels", p.max_step_voxels},
+                 {"min_step_fraction", p.min_step_fraction},
                  {"sampling", p.sampling},
                  {"max_samples", p.max_samples},
                  {"max_samples_per_control_point", p.max_samples_per_control_point},

@@ -67,6 +67,8 @@ enum class FfdOverlap { Drop, FixedDomain, Auto };
 const char* ffd_overlap_name(FfdOverlap o);
 inline constexpr double kFfdOverlapMarginOneGrid = 2;  // voxels of the level's moving image
 inline constexpr double kFfdOverlapMarginTwoGrids = 3;
+// FfdParams::min_step_fraction's default (fixed at this value before session 15).
+inline constexpr double kFfdMinStepFraction = 0.01;
 
 struct FfdParams {
   SimilarityMetric metric = SimilarityMetric::NMI;
@@ -120,6 +122,17 @@ struct FfdParams {
   // instead of 0.18-0.21 mm mono-modal (multi-modal unchanged, 0.27-0.32 mm), phantom seeds 1-3.
   double finest_tolerance = -1;
   double max_step_voxels = 1;    // largest line-search step, in voxels of the level (mm = ×max spacing)
+  // Smallest line-search step, as a fraction of the largest: where a steepest-descent trial of
+  // this step cannot lower the energy, the level ends ("no descent", reported converged). It is
+  // where the coarse levels stop, so it acts as a regulariser by early stopping, and the phantom
+  // results are sensitive to it (docs/register.md, session 15; medians, mono ; multi mm):
+  //   1e-3: 2 mm same grid 0.150 ; 0.283 (0.01: 0.202 ; 0.266), borders moving 0.645 ; 0.540
+  //         (0.723 ; 0.536), but grids half a voxel apart 1.368 mm 0.215 ; 0.326 (0.145 ; 0.303)
+  //         and 0.684 mm 0.206 ; 0.287 (0.172 ; 0.279), +25 % CPU at 0.684 mm;
+  //   0.02: 0.684 mm same grid mono-modal capture lost (1.5-2.0 mm; level 1 stops after 21
+  //         iterations instead of 118).
+  // 0.01 (fixed before session 15) is kept: the best of the three on the two-grid pairs.
+  double min_step_fraction = kFfdMinStepFraction;
   double sampling = 1;           // fraction (0,1] of mask voxels used (deterministic subsample)
   std::size_t max_samples = 262144;  // per level cap on samples (deterministic subsample); 0 = all
   // A second per-level cap: this many samples per control point of the level's lattice (0: none).
