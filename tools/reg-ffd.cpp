@@ -89,6 +89,10 @@ int main(int argc, char** argv) {
                       "Image pyramid levels (<= --levels; the coarsest lattice levels share the coarsest image; 0: = --levels)")
       ->capture_default_str()
       ->check(CLI::Range(0, 8));
+  tool.app.add_option("--smoothing", p.smoothing_mm,
+                      "Gaussian sigma (mm) of both images before the pyramid (default: automatic, ssd/ncc on two grids half "
+                      "the finest fixed voxel, otherwise none; the report's smoothing_rule says which)")
+      ->check(CLI::Range(0.0, 100.0));
   tool.app.add_option("--sample-jitter", p.sample_jitter,
                       "Sub-voxel jitter of the fixed samples in voxels (0-0.5; fixed pseudo-random offsets, the fixed image "
                       "interpolated there; 0: voxel centres)")

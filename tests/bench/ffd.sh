@@ -19,7 +19,9 @@
 # million voxels and more, REPEATS runs like regfem). Since session 14 reg-ffd's default is --preset
 # auto: quick from a million fixed voxels up (the 1.368 and 0.684 mm pairs), so there regfem and
 # regfem-quick run the same settings and every regfem-* variant row is quick plus its one change;
-# regfem-default is --preset default (the settings below a million voxels, at any size).
+# regfem-default is --preset default (the settings below a million voxels, at any size). regfem-smooth
+# is reg-ffd with both images smoothed by half the in-plane voxel (--smoothing VOXEL/2; session
+# 15: a same-contrast setting — it helps the mono-modal pairs on two grids and costs the multimodal ones).
 # The pairs (bench-ffd prepare --render analytic, the default): fixed and moving rendered from the
 # phantom's analytic anatomy like two acquisitions (own noise each; the multi-modal moving image
 # in a second contrast applied per partial-volume sub-sample). Secondary rows mono-resample /
@@ -155,19 +157,19 @@ for pair in ${PAIRS:-$pairs mono-resample multi-resample}; do
   [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --seed "${SEED:-1}" --render $render $(case $pair in multi*) echo --multimodal ;; esac) \
     $(case $pair in *-offset) echo --moving-offset "$offset" ;; esac) ${PV_STEP:+--pv-step "$PV_STEP"} \
     ${GLOBAL_BUMP:+--global-bump "$GLOBAL_BUMP"}
-  tools="regfem regfem-quick regfem-default regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-1m-cap32 regfem-bins128 regfem-linear regfem-drop elastix elastix-nmi $fine_peer plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
-  case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-quick regfem-default regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-drop elastix elastix-nmi $fine_peer" ;; esac
+  tools="regfem regfem-quick regfem-default regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-1m-cap32 regfem-bins128 regfem-linear regfem-drop regfem-smooth elastix elastix-nmi $fine_peer plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
+  case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-quick regfem-default regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-drop regfem-smooth elastix elastix-nmi $fine_peer" ;; esac
   if [ -n "${TOOLS:-}" ]; then
     kept=""; for tool in $tools; do case " $TOOLS " in *" $tool "*) kept="$kept $tool" ;; esac; done; tools="$kept"
   fi
   for tool in $tools; do
     : > "$d/$tool.times"; : > "$d/$tool.cpu"
-    n=$repeats; case $tool in elastix-nmi|elastix-5vox|plastimatch*|regfem-drop|regfem-cap32|regfem-1m-cap32|regfem-bins128|regfem-uniform|regfem-edge1) n=$peer_repeats ;; esac
+    n=$repeats; case $tool in elastix-nmi|elastix-5vox|plastimatch*|regfem-drop|regfem-cap32|regfem-1m-cap32|regfem-bins128|regfem-uniform|regfem-edge1|regfem-smooth) n=$peer_repeats ;; esac
     case $pair/$tool in *-offset/elastix) n=$peer_repeats ;; esac
     for r in $(seq "$n"); do
       t0=$(now); cpu; c0=$CPU
       case $tool in
-        regfem|regfem-quick|regfem-default|regfem-uniform|regfem-edge1|regfem-all|regfem-cap32|regfem-1m-cap32|regfem-bins128|regfem-linear|regfem-drop)
+        regfem|regfem-quick|regfem-default|regfem-uniform|regfem-edge1|regfem-all|regfem-cap32|regfem-1m-cap32|regfem-bins128|regfem-linear|regfem-drop|regfem-smooth)
           interp=cubic; [ $tool = regfem-linear ] && interp=linear
           overlap=auto; [ $tool = regfem-drop ] && overlap=drop
           samples=(); [ $tool = regfem-all ] && samples=(--max-samples 0)
@@ -178,6 +180,7 @@ for pair in ${PAIRS:-$pairs mono-resample multi-resample}; do
           [ $tool = regfem-edge1 ] && samples=(--sample-gradient-weight 1)
           [ $tool = regfem-quick ] && samples=(--preset quick)
           [ $tool = regfem-default ] && samples=(--preset default)
+          [ $tool = regfem-smooth ] && samples=(--smoothing "$(awk -v v="$voxel" 'BEGIN {print v / 2}')")
           "$bin/reg-ffd" --quiet --threads "$threads" --fixed "$d/fixed.nii.gz" --moving "$d/moving.nii.gz" \
             --interpolation $interp --overlap $overlap "${samples[@]}" --output-field "$d/${tool}_u.nii.gz" --report "$d/$tool.json" ;;
         elastix|elastix-nmi|elastix-5vox)

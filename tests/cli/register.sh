@@ -83,7 +83,7 @@ expect_fail "coarse-bins" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving m
   --max-iterations 2 --preset quick --report ffd4.json
 "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --output-field U5.nii.gz --levels 1 \
   --max-iterations 2 --preset quick --sample-gradient-weight 0.5 --max-samples-per-control-point 8 --spacing-floor 3 \
-  --min-step-fraction 0.001 --report ffd5.json
+  --min-step-fraction 0.001 --smoothing 1.5 --report ffd5.json
 "$PY" - <<'PY'
 import json
 r = json.load(open('ffd4.json')); d = r['registration']['details']
@@ -95,6 +95,9 @@ r = json.load(open('ffd5.json')); d = r['registration']['details']
 assert d['max_samples_per_control_point'] == 8 and d['sample_gradient_weight'] == 0.5, d
 assert d['spacing_floor_coarsest_voxels'] == 3 and d['spacing_mm'] == 10, d
 assert d['min_step_fraction'] == 0.001 and d['max_step_voxels'] == 1, d
+assert d['smoothing_mm'] == 1.5 and d['smoothing_rule'] == 'given', d
+d4 = json.load(open('ffd4.json'))['registration']['details']
+assert d4['smoothing_mm'] == 0 and 'nmi' in d4['smoothing_rule'], d4   # NMI: none by default
 assert json.load(open('ffd4.json'))['registration']['details']['min_step_fraction'] == 0.01
 d = json.load(open('ffd2.json'))
 # --preset auto (the default): under a million fixed voxels it applies the default's values.
@@ -104,6 +107,7 @@ q = json.load(open('ffd4.json'))
 assert q['preset_applied'] == 'quick' and q['fixed_voxels'] == d['fixed_voxels'], q   # named: applied as named
 PY
 expect_fail "preset" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --preset fast --output-field bad.nii.gz
+expect_fail "smoothing" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --smoothing -1 --output-field bad.nii.gz
 expect_fail "min-step-fraction" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --min-step-fraction 0 --output-field bad.nii.gz
 expect_fail "spacing-floor" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --spacing-floor -1 --output-field bad.nii.gz
 [ ! -e bad.nii.gz ] && [ ! -e bad.tfm ] || { echo "partial output left behind"; exit 1; }

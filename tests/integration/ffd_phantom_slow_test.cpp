@@ -146,6 +146,40 @@ TEST(FfdPhantom, MultiModalWithANonMonotonicRemap) {
   EXPECT_EQ(r.report.details["folded_fraction"].get<double>(), 0);
 }
 
+// Two grids (session 15): the 1.368 mm pair with the moving image rendered on a grid half a voxel
+// off the fixed one (as tests/bench/ffd.sh's offset rows), registered with NCC. Its automatic
+// smoothing of both images (half the finest voxel, 0.684 mm) must beat none: measured here 0.118
+// against 0.189 mm; through the tools on bench-ffd's seed-1 pair 0.147 against 0.223 (SSD 0.122
+// against 0.474; docs/register.md, session 15).
+TEST(FfdPhantom, SameContrastMetricSmoothsBothImagesOnTwoGrids) {
+  BreastPhantomParams pp;
+  pp.voxel_size_mm = {1.368, 1.368, 2.5};
+  const BreastPhantom phantom = generate_breast_phantom(pp, null_progress());
+  const BreastPhantomModel model(phantom.params);
+  KnownWarpParams wp;
+  wp.amplitude_mm = 10;
+  WarpRenderOptions ro;
+  ro.render = WarpRender::Analytic;
+  const WarpedPhantom warped = apply_known_warp(phantom, KnownWarp::for_phantom(model, wp), null_progress(), ro);
+  Geometry g = phantom.image.geometry;
+  g.origin += g.direction * (0.5 * g.spacing);
+  PhantomRenderOptions mo;
+  mo.noise_stream = 0;
+  const ImageF moving = render_phantom_image(model, g, mo, null_progress());
+  FfdParams p;
+  p.metric = SimilarityMetric::NCC;
+  const auto smoothed = FfdRegistration(p).run(warped.image, moving, null_progress());
+  p.smoothing_mm = 0;
+  const auto plain = FfdRegistration(p).run(warped.image, moving, null_progress());
+  const double es = breast_error(smoothed.transform, warped).rmse, ep = breast_error(plain.transform, warped).rmse;
+  std::printf("two grids, NCC: RMSE %.3f mm with the automatic smoothing (%.3f mm), %.3f without\n", es,
+              smoothed.report.details["smoothing_mm"].get<double>(), ep);
+  EXPECT_NEAR(smoothed.report.details["smoothing_mm"].get<double>(), 0.684, 1e-6);
+  EXPECT_LT(es, 0.8 * ep);
+  EXPECT_LE(es, 0.16);   // regression guard
+  EXPECT_GT(smoothed.report.details["jacobian_min"].get<double>(), 0);
+}
+
 namespace {
 // The affine acceptance pair: the prone phantom image and its copy under a known 12-parameter affine
 // about the breast's mound; returns the RMSE over the breast of the registration with `params`.

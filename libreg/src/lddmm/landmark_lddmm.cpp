@@ -9,6 +9,7 @@
 #include "reg/core/error.hpp"
 #include "reg/core/timer.hpp"
 #include "reg/image/interpolate.hpp"
+#include "reg/image/smooth.hpp"
 
 namespace reg {
 
@@ -109,36 +110,7 @@ LddmmObjective::Parts LddmmObjective::parts(const FlatPoints& p0) const {
 
 // ---- smoothing ---------------------------------------------------------------------------
 
-ImageF smooth_gaussian(const ImageF& image, double sigma_mm) {
-  ImageF out = image;
-  if (!(sigma_mm > 0)) return out;
-  const auto& g = image.geometry;
-  std::vector<float> tmp(out.voxels.size());
-  for (int axis = 0; axis < 3; ++axis) {
-    const double s = sigma_mm / g.spacing[axis];
-    const int radius = std::max(1, static_cast<int>(std::ceil(3 * s)));
-    std::vector<double> w(static_cast<std::size_t>(2 * radius + 1));
-    double sum = 0;
-    for (int r = -radius; r <= radius; ++r) sum += (w[static_cast<std::size_t>(r + radius)] = std::exp(-0.5 * r * r / (s * s)));
-    for (double& x : w) x /= sum;
-    const int n = g.size[axis];
-    const std::size_t stride = axis == 0 ? 1 : (axis == 1 ? static_cast<std::size_t>(g.size[0])
-                                                          : static_cast<std::size_t>(g.size[0]) * g.size[1]);
-#pragma omp parallel for schedule(static)
-    for (long q = 0; q < static_cast<long>(out.voxels.size()); ++q) {
-      const int coord = static_cast<int>((static_cast<std::size_t>(q) / stride) % static_cast<std::size_t>(n));
-      const std::size_t base = static_cast<std::size_t>(q) - static_cast<std::size_t>(coord) * stride;
-      double acc = 0;
-      for (int r = -radius; r <= radius; ++r) {
-        const int c = std::clamp(coord + r, 0, n - 1);
-        acc += w[static_cast<std::size_t>(r + radius)] * out.voxels[base + static_cast<std::size_t>(c) * stride];
-      }
-      tmp[static_cast<std::size_t>(q)] = static_cast<float>(acc);
-    }
-    out.voxels.swap(tmp);
-  }
-  return out;
-}
+ImageF smooth_gaussian(const ImageF& image, double sigma_mm) { return gaussian_smooth(image, sigma_mm); }
 
 // ---- the filter --------------------------------------------------------------------------
 

@@ -14,6 +14,7 @@
 #include "reg/core/error.hpp"
 #include "reg/core/random.hpp"
 #include "reg/image/interpolate.hpp"
+#include "reg/image/smooth.hpp"
 #include "reg/register/bspline_transform.hpp"
 
 namespace reg::detail {
@@ -896,6 +897,10 @@ PreparedPair prepare_pair(const ImageF& fixed_in, const ImageF& moving_in, const
       moving.voxels[i] = std::isfinite(v) ? static_cast<float>((std::clamp(v, rm.lo, rm.hi) - rf.lo) * k)
                                           : std::numeric_limits<float>::quiet_NaN();
     }
+  }
+  if (s.smoothing_mm > 0) {  // both images alike: their difference keeps no blur mismatch
+    fixed = gaussian_smooth(fixed, s.smoothing_mm);
+    moving = gaussian_smooth(moving, s.smoothing_mm);
   }
   out.fixed = pyramid(fixed, s.levels, s.min_level_size);
   out.moving = pyramid(moving, s.levels, s.min_level_size);

@@ -148,6 +148,7 @@ struct PairSetup {
   int min_level_size = 16;
   double sampling = 1;
   MovingInterpolation interpolation = MovingInterpolation::Cubic;
+  double smoothing_mm = 0;  // Gaussian σ (mm) of both images after clipping (FFD; 0: none)
   // The shared knobs of a registration's parameters (AffineParams, FfdParams).
   template <class Params>
   static PairSetup from(const Params& p) {

@@ -177,6 +177,18 @@ struct FfdParams {
   // 0.274-0.321 to 0.42-0.49 mm (interpolating the fixed image mixes tissues that the second
   // contrast does not map linearly): off by default.
   double sample_jitter = 0;
+  // Gaussian smoothing of both images before the pyramid, σ in mm (reg/image/smooth.hpp; after the
+  // intensity clipping, non-finite voxels left out); < 0: automatic (ffd_resolve_smoothing).
+  // Why (session 15): the fixed samples sit on the fixed grid while the moving image is read by
+  // cubic interpolation, whose blur of an edge depends on the sample's sub-voxel phase; where the
+  // grids differ the metric then prefers the phases whose blur matches, not the truth. Smoothing
+  // both images by about half a voxel makes that phase-dependent part small against the blur they
+  // share (the fixed image alone would add a blur mismatch: an offset-grid identity pair then gets a
+  // 0.14 mm spurious field, both alike keep it at 0.006). docs/register.md, session 15: on the
+  // phantom pairs half a voxel off, mono-modal, it takes NCC and SSD from 0.2-0.5 to 0.1-0.2 mm and
+  // NMI by a fifth to a quarter, but costs NMI's multimodal pairs (a smoothed second, non-monotonic
+  // contrast has ambiguous partial-volume mixtures), so NMI is not smoothed by default.
+  double smoothing_mm = -1;
   // Samples that leave the moving image (session 5b, FfdOverlap above) and, for FixedDomain, the
   // margin in voxels of the level's moving image that a sample must lie inside at the level's start
   // (unset: kFfdOverlapMarginOneGrid on congruent grids, kFfdOverlapMarginTwoGrids otherwise).
@@ -211,6 +223,15 @@ struct FfdOverlapRule {
   bool congruent_grids = false;  // the pair lies on one grid (Geometry::congruent)
 };
 FfdOverlapRule ffd_resolve_overlap(const FfdParams& p, const Geometry& fixed, const Geometry& moving);
+
+// Both images' smoothing σ in mm (FfdParams::smoothing_mm): a given value (≥ 0) as given;
+// automatic: SSD and NCC (same-contrast metrics) on two grids half the fixed image's finest voxel,
+// otherwise (NMI, which may face a second contrast, or one grid) none. `rule` names why.
+struct FfdSmoothing {
+  double sigma_mm = 0;
+  std::string rule;
+};
+FfdSmoothing ffd_resolve_smoothing(const FfdParams& p, const Geometry& fixed, const Geometry& moving);
 
 // Named settings along the speed-accuracy trade (session 11; docs/register.md). Default: FfdParams{}.
 // Quick: the coarse levels capped at 32 samples per control point, the edge-favouring draw at weight 1
