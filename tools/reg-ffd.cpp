@@ -90,9 +90,12 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(0, 8));
   tool.app.add_option("--smoothing", p.smoothing_mm,
-                      "Gaussian sigma (mm) of both images before the pyramid (default: automatic, ssd/ncc on two grids half "
-                      "the finest fixed voxel, otherwise none; the report's smoothing_rule says which)")
+                      "Gaussian sigma (mm) of both images along every axis before the pyramid (default: automatic, on two "
+                      "grids half a voxel of each image along each axis, on one grid none; the report's smoothing_rule says which)")
       ->check(CLI::Range(0.0, 100.0));
+  tool.app.add_option("--smoothing-voxels", p.smoothing_voxels,
+                      "Gaussian sigma of both images as a fraction of each image's voxel along each axis (instead of --smoothing)")
+      ->check(CLI::Range(0.0, 10.0));
   tool.app.add_option("--sample-jitter", p.sample_jitter,
                       "Sub-voxel jitter of the fixed samples in voxels (0-0.5; fixed pseudo-random offsets, the fixed image "
                       "interpolated there; 0: voxel centres)")

@@ -20,8 +20,9 @@
 # auto: quick from a million fixed voxels up (the 1.368 and 0.684 mm pairs), so there regfem and
 # regfem-quick run the same settings and every regfem-* variant row is quick plus its one change;
 # regfem-default is --preset default (the settings below a million voxels, at any size). regfem-smooth
-# is reg-ffd with both images smoothed by half the in-plane voxel (--smoothing VOXEL/2; session
-# 15: a same-contrast setting — it helps the mono-modal pairs on two grids and costs the multimodal ones).
+# is reg-ffd with both images smoothed by half the in-plane voxel along every axis (--smoothing VOXEL/2;
+# session 15; on two grids the default smooths by half a voxel per axis, so there the row differs only
+# through-plane; on one grid it helps the mono-modal pairs little and costs the multimodal ones).
 # The pairs (bench-ffd prepare --render analytic, the default): fixed and moving rendered from the
 # phantom's analytic anatomy like two acquisitions (own noise each; the multi-modal moving image
 # in a second contrast applied per partial-volume sub-sample). Secondary rows mono-resample /

@@ -95,9 +95,9 @@ r = json.load(open('ffd5.json')); d = r['registration']['details']
 assert d['max_samples_per_control_point'] == 8 and d['sample_gradient_weight'] == 0.5, d
 assert d['spacing_floor_coarsest_voxels'] == 3 and d['spacing_mm'] == 10, d
 assert d['min_step_fraction'] == 0.001 and d['max_step_voxels'] == 1, d
-assert d['smoothing_mm'] == 1.5 and d['smoothing_rule'] == 'given', d
+assert d['smoothing_mm'] == [1.5] * 3 and d['smoothing_moving_mm'] == [1.5] * 3 and d['smoothing_rule'] == 'given (mm)', d
 d4 = json.load(open('ffd4.json'))['registration']['details']
-assert d4['smoothing_mm'] == 0 and 'nmi' in d4['smoothing_rule'], d4   # NMI: none by default
+assert d4['smoothing_mm'] == [0, 0, 0] and 'one grid' in d4['smoothing_rule'], d4   # one grid: none
 assert json.load(open('ffd4.json'))['registration']['details']['min_step_fraction'] == 0.01
 d = json.load(open('ffd2.json'))
 # --preset auto (the default): under a million fixed voxels it applies the default's values.

@@ -172,9 +172,10 @@ TEST(FfdPhantom, SameContrastMetricSmoothsBothImagesOnTwoGrids) {
   p.smoothing_mm = 0;
   const auto plain = FfdRegistration(p).run(warped.image, moving, null_progress());
   const double es = breast_error(smoothed.transform, warped).rmse, ep = breast_error(plain.transform, warped).rmse;
-  std::printf("two grids, NCC: RMSE %.3f mm with the automatic smoothing (%.3f mm), %.3f without\n", es,
-              smoothed.report.details["smoothing_mm"].get<double>(), ep);
-  EXPECT_NEAR(smoothed.report.details["smoothing_mm"].get<double>(), 0.684, 1e-6);
+  std::printf("two grids, NCC: RMSE %.3f mm with the automatic smoothing, %.3f without\n", es, ep);
+  const auto& sigma = smoothed.report.details["smoothing_mm"];
+  EXPECT_NEAR(sigma[0].get<double>(), 0.684, 1e-6);
+  EXPECT_NEAR(sigma[2].get<double>(), 1.25, 1e-6);
   EXPECT_LT(es, 0.8 * ep);
   EXPECT_LE(es, 0.16);   // regression guard
   EXPECT_GT(smoothed.report.details["jacobian_min"].get<double>(), 0);

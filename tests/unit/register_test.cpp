@@ -873,9 +873,9 @@ TEST(FfdRegistration, FixedDomainOverlapKeepsAnOffsetGridIdentityPairAtIdentity)
   const auto& lv = a.report.details["levels"];
   EXPECT_LT(lv[1]["samples"].get<std::size_t>(), lv[1]["samples_before_overlap"].get<std::size_t>());
   EXPECT_LT(e_fixed, 0.02);
-  // SSD on two grids smooths both images by half a voxel (session 15) and the pair stays at identity
+  // On two grids both images are smoothed by half a voxel (session 15) and the pair stays at identity
   // (the fixed image alone smoothed gave a 0.14 mm spurious field here: a blur mismatch).
-  EXPECT_EQ(a.report.details["smoothing_mm"].get<double>(), 1.0);
+  EXPECT_EQ(a.report.details["smoothing_mm"], nlohmann::json({1.0, 1.0, 1.0}));
   EXPECT_GT(e_drop, 5 * e_fixed);  // the old mode's spurious field (0.20 mm when written; 0.16 smoothed)
   // NMI (the default metric and bending): the same picture.
   p.metric = SimilarityMetric::NMI;
@@ -1219,37 +1219,45 @@ TEST(FfdRegistration, MinStepFractionIsWhereALevelStopsForNoDescent) {
   }
 }
 
-TEST(FfdRegistration, SmoothingIsAutomaticForSameContrastMetricsOnTwoGrids) {
-  // The rule (session 15): SSD / NCC on two grids smooth the fixed image by half its finest voxel;
-  // NMI (which may face a second contrast) and one grid none; a given σ is kept. The report says so,
-  // and σ 0 is the unsmoothed run, bit-identical.
+TEST(FfdRegistration, SmoothingIsAutomaticOnTwoGrids) {
+  // The rule (session 15): on two grids both images are smoothed by half a voxel of each along each
+  // axis, whatever the metric; on one grid none; a given σ (mm, or voxels) is kept. The report says
+  // so, and σ 0 is the unsmoothed run, bit-identical.
   Geometry fixed = cube(20, {1.5, 1.5, 2.5}), moving = fixed;
   moving.origin += Eigen::Vector3d(0.75, 0.75, 1.25);
+  moving.spacing = {1.5, 1.5, 3.0};
   FfdParams p;
-  EXPECT_EQ(ffd_resolve_smoothing(p, fixed, moving).sigma_mm, 0);   // NMI
-  for (SimilarityMetric m : {SimilarityMetric::SSD, SimilarityMetric::NCC}) {
+  for (SimilarityMetric m : {SimilarityMetric::NMI, SimilarityMetric::SSD, SimilarityMetric::NCC}) {
     p.metric = m;
-    EXPECT_DOUBLE_EQ(ffd_resolve_smoothing(p, fixed, moving).sigma_mm, 0.75);
-    EXPECT_EQ(ffd_resolve_smoothing(p, fixed, fixed).sigma_mm, 0);
+    const auto two = ffd_resolve_smoothing(p, fixed, moving);
+    EXPECT_TRUE(two.fixed_mm.isApprox(Eigen::Vector3d(0.75, 0.75, 1.25))) << two.fixed_mm.transpose();
+    EXPECT_TRUE(two.moving_mm.isApprox(Eigen::Vector3d(0.75, 0.75, 1.5))) << two.moving_mm.transpose();
+    EXPECT_EQ(ffd_resolve_smoothing(p, fixed, fixed).fixed_mm, Eigen::Vector3d::Zero());
   }
-  p.smoothing_mm = 2;
-  const auto given = ffd_resolve_smoothing(p, fixed, fixed);
-  EXPECT_EQ(given.sigma_mm, 2);
-  EXPECT_EQ(given.rule, "given");
+  p.smoothing_voxels = 1;
+  EXPECT_EQ(ffd_resolve_smoothing(p, fixed, fixed).fixed_mm, fixed.spacing);
+  EXPECT_EQ(ffd_resolve_smoothing(p, fixed, fixed).rule, "given (voxels)");
+  p.smoothing_mm = 2;  // mm wins over voxels
+  const auto given = ffd_resolve_smoothing(p, fixed, moving);
+  EXPECT_EQ(given.fixed_mm, Eigen::Vector3d::Constant(2));
+  EXPECT_EQ(given.moving_mm, Eigen::Vector3d::Constant(2));
+  EXPECT_EQ(given.rule, "given (mm)");
 
   FfdCase mono(24, {2, 2, 2}, false);
   FfdParams q = two_level_ffd(5);
-  q.metric = SimilarityMetric::NCC;
   const auto automatic = FfdRegistration(q).run(mono.fixed, mono.moving, null_progress());  // one grid: none
-  EXPECT_EQ(automatic.report.details["smoothing_mm"], 0.0);
+  EXPECT_EQ(automatic.report.details["smoothing_mm"], nlohmann::json({0.0, 0.0, 0.0}));
   EXPECT_NE(automatic.report.details["smoothing_rule"].get<std::string>().find("one grid"), std::string::npos);
   q.smoothing_mm = 0;
   EXPECT_TRUE(identical_coefficients(automatic, FfdRegistration(q).run(mono.fixed, mono.moving, null_progress())));
   q.smoothing_mm = 2;
   const auto smoothed = FfdRegistration(q).run(mono.fixed, mono.moving, null_progress());
-  EXPECT_EQ(smoothed.report.details["smoothing_mm"], 2.0);
+  EXPECT_EQ(smoothed.report.details["smoothing_moving_mm"], nlohmann::json({2.0, 2.0, 2.0}));
   EXPECT_GT(largest_coefficient_difference(automatic, smoothed), 0);
   q.smoothing_mm = std::nan("");
+  EXPECT_THROW(FfdRegistration(q).run(mono.fixed, mono.moving, null_progress()), Error);
+  q.smoothing_mm = -1;
+  q.smoothing_voxels = std::nan("");
   EXPECT_THROW(FfdRegistration(q).run(mono.fixed, mono.moving, null_progress()), Error);
 }
 

@@ -7,12 +7,16 @@
 namespace reg {
 
 ImageF gaussian_smooth(const ImageF& image, double sigma_mm) {
+  return gaussian_smooth(image, Eigen::Vector3d::Constant(sigma_mm));
+}
+
+ImageF gaussian_smooth(const ImageF& image, const Eigen::Vector3d& sigma_mm) {
   ImageF out = image;
-  if (!(sigma_mm > 0)) return out;
   const auto& g = image.geometry;
   std::vector<float> tmp(out.voxels.size());
   for (int axis = 0; axis < 3; ++axis) {
-    const double s = sigma_mm / g.spacing[axis];
+    if (!(sigma_mm[axis] > 0)) continue;
+    const double s = sigma_mm[axis] / g.spacing[axis];
     const int radius = std::max(1, static_cast<int>(std::ceil(3 * s)));
     std::vector<double> w(static_cast<std::size_t>(2 * radius + 1));
     double sum = 0;

@@ -898,10 +898,9 @@ PreparedPair prepare_pair(const ImageF& fixed_in, const ImageF& moving_in, const
                                           : std::numeric_limits<float>::quiet_NaN();
     }
   }
-  if (s.smoothing_mm > 0) {  // both images alike: their difference keeps no blur mismatch
-    fixed = gaussian_smooth(fixed, s.smoothing_mm);
-    moving = gaussian_smooth(moving, s.smoothing_mm);
-  }
+  // Both images alike (their difference keeps no blur mismatch); an axis with σ 0 is not touched.
+  if (s.smoothing_fixed_mm.maxCoeff() > 0) fixed = gaussian_smooth(fixed, s.smoothing_fixed_mm);
+  if (s.smoothing_moving_mm.maxCoeff() > 0) moving = gaussian_smooth(moving, s.smoothing_moving_mm);
   out.fixed = pyramid(fixed, s.levels, s.min_level_size);
   out.moving = pyramid(moving, s.levels, s.min_level_size);
   out.levels = static_cast<int>(out.fixed.size());

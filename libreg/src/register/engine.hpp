@@ -148,7 +148,8 @@ struct PairSetup {
   int min_level_size = 16;
   double sampling = 1;
   MovingInterpolation interpolation = MovingInterpolation::Cubic;
-  double smoothing_mm = 0;  // Gaussian σ (mm) of both images after clipping (FFD; 0: none)
+  // Gaussian σ (mm per grid axis) of each image after clipping (FFD; zero: none).
+  Eigen::Vector3d smoothing_fixed_mm = Eigen::Vector3d::Zero(), smoothing_moving_mm = Eigen::Vector3d::Zero();
   // The shared knobs of a registration's parameters (AffineParams, FfdParams).
   template <class Params>
   static PairSetup from(const Params& p) {

@@ -614,10 +614,13 @@ FfdOverlapRule ffd_resolve_overlap(const FfdParams& p, const Geometry& fixed, co
 }
 
 FfdSmoothing ffd_resolve_smoothing(const FfdParams& p, const Geometry& fixed, const Geometry& moving) {
-  if (p.smoothing_mm >= 0) return {p.smoothing_mm, "given"};
-  if (p.metric == SimilarityMetric::NMI) return {0, "auto: none for nmi (a second contrast loses by it)"};
-  if (fixed.congruent(moving)) return {0, "auto: none on one grid"};
-  return {0.5 * fixed.spacing.minCoeff(), "auto: half the finest fixed voxel (same-contrast metric, two grids)"};
+  if (p.smoothing_mm >= 0)
+    return {Eigen::Vector3d::Constant(p.smoothing_mm), Eigen::Vector3d::Constant(p.smoothing_mm), "given (mm)"};
+  if (p.smoothing_voxels >= 0)
+    return {p.smoothing_voxels * fixed.spacing, p.smoothing_voxels * moving.spacing, "given (voxels)"};
+  if (fixed.congruent(moving)) return {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), "auto: none on one grid"};
+  return {kFfdTwoGridSmoothingVoxels * fixed.spacing, kFfdTwoGridSmoothingVoxels * moving.spacing,
+          "auto: half a voxel of each image along each axis (two grids)"};
 }
 
 bool ffd_normalises_metric(const FfdParams& p) { return p.normalise_metric == MetricNormalisation::On; }
@@ -771,10 +774,12 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   require(p.lbfgs_memory >= 1, "ffd: lbfgs_memory must be >= 1");
   require(p.coarse_bins >= 8 && p.coarse_bins <= 1024, "ffd: coarse_bins must be in 8..1024");
   require(p.bending_continuation >= 1 && std::isfinite(p.bending_continuation), "ffd: bending_continuation must be >= 1");
-  require(std::isfinite(p.smoothing_mm), "ffd: smoothing_mm must be finite (< 0: automatic)");
+  require(std::isfinite(p.smoothing_mm) && std::isfinite(p.smoothing_voxels),
+          "ffd: smoothing_mm and smoothing_voxels must be finite (< 0: automatic)");
   const FfdSmoothing smoothing = ffd_resolve_smoothing(p, fixed_in.geometry, moving_in.geometry);
   detail::PairSetup setup = detail::PairSetup::from(p);
-  setup.smoothing_mm = smoothing.sigma_mm;
+  setup.smoothing_fixed_mm = smoothing.fixed_mm;
+  setup.smoothing_moving_mm = smoothing.moving_mm;
   if (p.image_levels > 0) setup.levels = std::min(p.levels, p.image_levels);
   const detail::PreparedPair pair = detail::prepare_pair(fixed_in, moving_in, mask_ ? &*mask_ : nullptr, setup, "ffd");
   const Mask* mp = pair.mask_ptr();
@@ -992,7 +997,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"bins", p.bins},
                  {"coarse_bins", p.coarse_bins},
                  {"clip_percentiles", {p.clip_low_percentile, p.clip_high_percentile}},
-                 {"smoothing_mm", smoothing.sigma_mm},
+                 {"smoothing_mm", {smoothing.fixed_mm[0], smoothing.fixed_mm[1], smoothing.fixed_mm[2]}},
+                 {"smoothing_moving_mm", {smoothing.moving_mm[0], smoothing.moving_mm[1], smoothing.moving_mm[2]}},
                  {"smoothing_rule", smoothing.rule},
                  {"interpolation", interpolation_name(p.interpolation)},
                  {"bending", p.bending},

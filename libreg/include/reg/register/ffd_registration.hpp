@@ -177,18 +177,18 @@ struct FfdParams {
   // 0.274-0.321 to 0.42-0.49 mm (interpolating the fixed image mixes tissues that the second
   // contrast does not map linearly): off by default.
   double sample_jitter = 0;
-  // Gaussian smoothing of both images before the pyramid, σ in mm (reg/image/smooth.hpp; after the
-  // intensity clipping, non-finite voxels left out); < 0: automatic (ffd_resolve_smoothing).
-  // Why (session 15): the fixed samples sit on the fixed grid while the moving image is read by
-  // cubic interpolation, whose blur of an edge depends on the sample's sub-voxel phase; where the
-  // grids differ the metric then prefers the phases whose blur matches, not the truth. Smoothing
-  // both images by about half a voxel makes that phase-dependent part small against the blur they
-  // share (the fixed image alone would add a blur mismatch: an offset-grid identity pair then gets a
-  // 0.14 mm spurious field, both alike keep it at 0.006). docs/register.md, session 15: on the
-  // phantom pairs half a voxel off, mono-modal, it takes NCC and SSD from 0.2-0.5 to 0.1-0.2 mm and
-  // NMI by a fifth to a quarter, but costs NMI's multimodal pairs (a smoothed second, non-monotonic
-  // contrast has ambiguous partial-volume mixtures), so NMI is not smoothed by default.
+  // Gaussian smoothing of both images before the pyramid (reg/image/smooth.hpp; after the intensity
+  // clipping, non-finite voxels left out). smoothing_mm ≥ 0: σ in mm along every axis of both;
+  // otherwise smoothing_voxels ≥ 0: σ = that fraction of each image's own voxel along each of its
+  // axes; both < 0: automatic (ffd_resolve_smoothing). Why (session 15): the fixed samples sit on
+  // the fixed grid while the moving image is read by cubic interpolation, whose blur of an edge
+  // depends on the sample's sub-voxel phase along each axis; where the grids differ the metric then
+  // prefers the phases whose blur matches, not the truth. Smoothing both images by about half a
+  // voxel makes that phase-dependent part small against the blur they share (the fixed image alone
+  // would add a blur mismatch: an offset-grid identity pair then gets a 0.14 mm spurious field, both
+  // alike keep it at 0.006). docs/register.md, session 15.
   double smoothing_mm = -1;
+  double smoothing_voxels = -1;
   // Samples that leave the moving image (session 5b, FfdOverlap above) and, for FixedDomain, the
   // margin in voxels of the level's moving image that a sample must lie inside at the level's start
   // (unset: kFfdOverlapMarginOneGrid on congruent grids, kFfdOverlapMarginTwoGrids otherwise).
@@ -224,11 +224,13 @@ struct FfdOverlapRule {
 };
 FfdOverlapRule ffd_resolve_overlap(const FfdParams& p, const Geometry& fixed, const Geometry& moving);
 
-// Both images' smoothing σ in mm (FfdParams::smoothing_mm): a given value (≥ 0) as given;
-// automatic: SSD and NCC (same-contrast metrics) on two grids half the fixed image's finest voxel,
-// otherwise (NMI, which may face a second contrast, or one grid) none. `rule` names why.
+// Both images' smoothing (FfdParams::smoothing_mm / smoothing_voxels), σ in mm per grid axis of
+// each image: given values as given; automatic: on two grids kFfdTwoGridSmoothingVoxels of each
+// image's voxel along each axis, on one grid (where at u = 0 every sample sits on a moving voxel
+// centre) none. `rule` names why.
+inline constexpr double kFfdTwoGridSmoothingVoxels = 0.5;
 struct FfdSmoothing {
-  double sigma_mm = 0;
+  Eigen::Vector3d fixed_mm = Eigen::Vector3d::Zero(), moving_mm = Eigen::Vector3d::Zero();
   std::string rule;
 };
 FfdSmoothing ffd_resolve_smoothing(const FfdParams& p, const Geometry& fixed, const Geometry& moving);
