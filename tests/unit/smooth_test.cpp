@@ -84,3 +84,23 @@ TEST(GaussianSmooth, NonPositiveSigmaIsTheIdentity) {
   const ImageF tiny = gaussian_smooth(img, 1e-3);
   for (std::size_t i = 0; i < img.voxels.size(); ++i) EXPECT_FLOAT_EQ(tiny.voxels[i], img.voxels[i]);
 }
+
+TEST(GaussianSmooth, PerAxisSigmaLeavesAZeroAxisAlone) {
+  // σ = (1, 0, 2) mm: the impulse spreads with variance 1 along i, not at all along j, 4 along k.
+  const Geometry g = grid({21, 9, 61}, {0.5, 1.0, 0.5});   // k: ±15 mm, beyond the kernel's 3σ
+  ImageF img(g, 0.0f);
+  img.at(10, 4, 30) = 1;
+  const ImageF s = gaussian_smooth(img, Eigen::Vector3d(1.0, 0.0, 2.0));
+  double m2[3] = {0, 0, 0}, off_row = 0;
+  for (int k = 0; k < g.size[2]; ++k)
+    for (int j = 0; j < g.size[1]; ++j)
+      for (int i = 0; i < g.size[0]; ++i) {
+        const double v = s.at(i, j, k);
+        if (j != 4) off_row += std::abs(v);
+        m2[0] += v * std::pow((i - 10) * g.spacing[0], 2);
+        m2[2] += v * std::pow((k - 30) * g.spacing[2], 2);
+      }
+  EXPECT_EQ(off_row, 0.0);
+  EXPECT_NEAR(m2[0], 1.0, 0.05);
+  EXPECT_NEAR(m2[2], 4.0, 0.2);
+}
