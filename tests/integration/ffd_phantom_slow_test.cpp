@@ -148,10 +148,10 @@ TEST(FfdPhantom, MultiModalWithANonMonotonicRemap) {
 
 // Two grids (session 15): the 1.368 mm pair with the moving image rendered on a grid half a voxel
 // off the fixed one (as tests/bench/ffd.sh's offset rows), registered with NCC. Its automatic
-// smoothing of both images (half the finest voxel, 0.684 mm) must beat none: measured here 0.118
-// against 0.189 mm; through the tools on bench-ffd's seed-1 pair 0.147 against 0.223 (SSD 0.122
-// against 0.474; docs/register.md, session 15).
-TEST(FfdPhantom, SameContrastMetricSmoothsBothImagesOnTwoGrids) {
+// smoothing of both images (half a voxel per axis: 0.684, 0.684, 1.25 mm) must beat none: measured
+// here 0.117 against 0.189 mm (NMI over seeds 1-3 through the tools: 0.111 against 0.145 mm;
+// docs/register.md, session 15).
+TEST(FfdPhantom, AutomaticSmoothingOfBothImagesHelpsOnTwoGrids) {
   BreastPhantomParams pp;
   pp.voxel_size_mm = {1.368, 1.368, 2.5};
   const BreastPhantom phantom = generate_breast_phantom(pp, null_progress());

@@ -108,10 +108,6 @@ LddmmObjective::Parts LddmmObjective::parts(const FlatPoints& p0) const {
   return out;
 }
 
-// ---- smoothing ---------------------------------------------------------------------------
-
-ImageF smooth_gaussian(const ImageF& image, double sigma_mm) { return gaussian_smooth(image, sigma_mm); }
-
 // ---- the filter --------------------------------------------------------------------------
 
 LandmarkLddmm::LandmarkLddmm(LandmarkLddmmParams params) : params_(std::move(params)) {}
@@ -182,8 +178,8 @@ LandmarkLddmmResult LandmarkLddmm::run(const std::vector<Eigen::Vector3d>& sourc
     require(image_->weight >= 0 && std::isfinite(image_->weight), "LDDMM: image weight must be >= 0");
     const bool binary = is_binary(image_->source) && is_binary(image_->target);
     if (binary) {
-      image_source = smooth_gaussian(image_->source, image_->mask_smoothing_mm);
-      image_target = smooth_gaussian(image_->target, image_->mask_smoothing_mm);
+      image_source = gaussian_smooth(image_->source, image_->mask_smoothing_mm);
+      image_target = gaussian_smooth(image_->target, image_->mask_smoothing_mm);
     } else {
       image_source = image_->source;
       image_target = image_->target;

@@ -127,7 +127,4 @@ class LandmarkLddmm {
   std::vector<Eigen::Vector3d> normals_;
 };
 
-// Separable Gaussian smoothing of an image (σ in mm, per world axis of the grid): gaussian_smooth.
-ImageF smooth_gaussian(const ImageF& image, double sigma_mm);
-
 }  // namespace reg
