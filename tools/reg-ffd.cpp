@@ -96,6 +96,12 @@ int main(int argc, char** argv) {
   tool.app.add_option("--smoothing-voxels", p.smoothing_voxels,
                       "Gaussian sigma of both images as a fraction of each image's voxel along each axis (instead of --smoothing)")
       ->check(CLI::Range(0.0, 10.0));
+  std::string same_contrast = "auto";
+  tool.app.add_option("--same-contrast", same_contrast,
+                      "Whether the moving contrast is a monotone function of the fixed one, for the automatic smoothing "
+                      "on one grid: auto (measured at the start; the report's contrast_relation), yes, or no")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"auto", "yes", "no"}));
   tool.app.add_option("--sample-jitter", p.sample_jitter,
                       "Sub-voxel jitter of the fixed samples in voxels (0-0.5; fixed pseudo-random offsets, the fixed image "
                       "interpolated there; 0: voxel centres)")
@@ -140,6 +146,9 @@ int main(int argc, char** argv) {
     p.overlap = overlap == "fixed-domain" ? reg::FfdOverlap::FixedDomain
                 : overlap == "drop"       ? reg::FfdOverlap::Drop
                                           : reg::FfdOverlap::Auto;
+    p.same_contrast = same_contrast == "yes"  ? reg::FfdSameContrast::Yes
+                      : same_contrast == "no" ? reg::FfdSameContrast::No
+                                              : reg::FfdSameContrast::Auto;
     p.normalise_metric = normalise == "on" ? reg::MetricNormalisation::On : reg::MetricNormalisation::Off;
     p.optimiser = optimiser == "lbfgs" ? reg::FfdOptimiser::LBFGS : reg::FfdOptimiser::CG;
     reg::FfdRegistration ffd(p);

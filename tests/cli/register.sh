@@ -84,6 +84,9 @@ expect_fail "coarse-bins" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving m
 "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --output-field U5.nii.gz --levels 1 \
   --max-iterations 2 --preset quick --sample-gradient-weight 0.5 --max-samples-per-control-point 8 --spacing-floor 3 \
   --min-step-fraction 0.001 --smoothing 1.5 --report ffd5.json
+"$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --output-field U6.nii.gz --levels 1 \
+  --max-iterations 2 --same-contrast no --report ffd6.json
+expect_fail "same-contrast" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --same-contrast maybe --output-field bad.nii.gz
 "$PY" - <<'PY'
 import json
 r = json.load(open('ffd4.json')); d = r['registration']['details']
@@ -97,7 +100,12 @@ assert d['spacing_floor_coarsest_voxels'] == 3 and d['spacing_mm'] == 10, d
 assert d['min_step_fraction'] == 0.001 and d['max_step_voxels'] == 1, d
 assert d['smoothing_mm'] == [1.5] * 3 and d['smoothing_moving_mm'] == [1.5] * 3 and d['smoothing_rule'] == 'given (mm)', d
 d4 = json.load(open('ffd4.json'))['registration']['details']
-assert d4['smoothing_mm'] == [0, 0, 0] and 'one grid' in d4['smoothing_rule'], d4   # one grid: none
+# One grid, one contrast (measured): half a voxel (2 mm) along each axis (session 16).
+assert d4['smoothing_mm'] == [1, 1, 1] and 'one contrast as measured' in d4['smoothing_rule'], d4
+assert d4['same_contrast'] == 'auto' and d4['contrast_relation']['monotone'] and d4['contrast_relation']['direction'] == 1, d4
+d6 = json.load(open('ffd6.json'))['registration']['details']
+assert d6['smoothing_mm'] == [0, 0, 0] and 'one grid' in d6['smoothing_rule'] and d6['contrast_relation'] is None, d6
+assert d6['same_contrast'] == 'no', d6
 assert json.load(open('ffd4.json'))['registration']['details']['min_step_fraction'] == 0.01
 d = json.load(open('ffd2.json'))
 # --preset auto (the default): under a million fixed voxels it applies the default's values.

@@ -953,6 +953,9 @@ TEST(FfdRegistration, AutoOverlapFixesTheDomainWithAMarginByTheGrids) {
   q.spacing_mm = 12;
   q.levels = 2;
   q.max_iterations = 20;
+  // The overlap rule alone: this noise-free pair of one contrast is left unsmoothed (the one-grid
+  // smoothing, tested in SmoothingIsAutomaticOnTwoGridsAndForOneContrast, takes it to 0.042 mm).
+  q.same_contrast = FfdSameContrast::No;
   const auto autod = FfdRegistration(q).run(fixed, moving, null_progress());
   q.overlap = FfdOverlap::FixedDomain;
   q.overlap_margin = kFfdOverlapMarginOneGrid;
@@ -1219,22 +1222,36 @@ TEST(FfdRegistration, MinStepFractionIsWhereALevelStopsForNoDescent) {
   }
 }
 
-TEST(FfdRegistration, SmoothingIsAutomaticOnTwoGrids) {
-  // The rule (session 15): on two grids both images are smoothed by half a voxel of each along each
-  // axis, whatever the metric; on one grid none; a given σ (mm, or voxels) is kept. The report says
-  // so, and σ 0 is the unsmoothed run, bit-identical.
+TEST(FfdRegistration, SmoothingIsAutomaticOnTwoGridsAndForOneContrast) {
+  // The rule (sessions 15-16): on two grids both images are smoothed by half a voxel of each along
+  // each axis, whatever the metric; on one grid the same for a pair of one contrast (measured, or
+  // declared by same_contrast) and none otherwise; a given σ (mm, or voxels) is kept. The report
+  // says so, and σ 0 is the unsmoothed run, bit-identical.
   Geometry fixed = cube(20, {1.5, 1.5, 2.5}), moving = fixed;
   moving.origin += Eigen::Vector3d(0.75, 0.75, 1.25);
   moving.spacing = {1.5, 1.5, 3.0};
   FfdParams p;
   for (SimilarityMetric m : {SimilarityMetric::NMI, SimilarityMetric::SSD, SimilarityMetric::NCC}) {
     p.metric = m;
-    const auto two = ffd_resolve_smoothing(p, fixed, moving);
-    EXPECT_TRUE(two.fixed_mm.isApprox(Eigen::Vector3d(0.75, 0.75, 1.25))) << two.fixed_mm.transpose();
-    EXPECT_TRUE(two.moving_mm.isApprox(Eigen::Vector3d(0.75, 0.75, 1.5))) << two.moving_mm.transpose();
-    EXPECT_EQ(ffd_resolve_smoothing(p, fixed, fixed).fixed_mm, Eigen::Vector3d::Zero());
+    for (bool one_contrast : {false, true}) {
+      const auto two = ffd_resolve_smoothing(p, fixed, moving, one_contrast);
+      EXPECT_TRUE(two.fixed_mm.isApprox(Eigen::Vector3d(0.75, 0.75, 1.25))) << two.fixed_mm.transpose();
+      EXPECT_TRUE(two.moving_mm.isApprox(Eigen::Vector3d(0.75, 0.75, 1.5))) << two.moving_mm.transpose();
+    }
+    EXPECT_EQ(ffd_resolve_smoothing(p, fixed, fixed, false).fixed_mm, Eigen::Vector3d::Zero());
+    EXPECT_TRUE(ffd_resolve_smoothing(p, fixed, fixed, true).fixed_mm.isApprox(0.5 * fixed.spacing));
   }
+  EXPECT_FALSE(ffd_smoothing_needs_contrast_test(p, fixed, moving));  // two grids: the rule needs no test
+  EXPECT_TRUE(ffd_smoothing_needs_contrast_test(p, fixed, fixed));
+  p.same_contrast = FfdSameContrast::No;  // a declaration wins over the measurement
+  EXPECT_FALSE(ffd_smoothing_needs_contrast_test(p, fixed, fixed));
+  EXPECT_EQ(ffd_resolve_smoothing(p, fixed, fixed, true).fixed_mm, Eigen::Vector3d::Zero());
+  p.same_contrast = FfdSameContrast::Yes;
+  EXPECT_TRUE(ffd_resolve_smoothing(p, fixed, fixed, false).moving_mm.isApprox(0.5 * fixed.spacing));
+  EXPECT_NE(ffd_resolve_smoothing(p, fixed, fixed, false).rule.find("declared"), std::string::npos);
+  p.same_contrast = FfdSameContrast::Auto;
   p.smoothing_voxels = 1;
+  EXPECT_FALSE(ffd_smoothing_needs_contrast_test(p, fixed, fixed));
   EXPECT_EQ(ffd_resolve_smoothing(p, fixed, fixed).fixed_mm, fixed.spacing);
   EXPECT_EQ(ffd_resolve_smoothing(p, fixed, fixed).rule, "given (voxels)");
   p.smoothing_mm = 2;  // mm wins over voxels
@@ -1243,17 +1260,34 @@ TEST(FfdRegistration, SmoothingIsAutomaticOnTwoGrids) {
   EXPECT_EQ(given.moving_mm, Eigen::Vector3d::Constant(2));
   EXPECT_EQ(given.rule, "given (mm)");
 
-  FfdCase mono(24, {2, 2, 2}, false);
+  // Runs on one grid: the mono-modal pair measures as one contrast and is smoothed by half its 2 mm
+  // voxel; the non-monotone second contrast (sin 2v + 0.3 v) is not.
+  FfdCase mono(24, {2, 2, 2}, false), multi(24, {2, 2, 2}, true);
   FfdParams q = two_level_ffd(5);
-  const auto automatic = FfdRegistration(q).run(mono.fixed, mono.moving, null_progress());  // one grid: none
-  EXPECT_EQ(automatic.report.details["smoothing_mm"], nlohmann::json({0.0, 0.0, 0.0}));
-  EXPECT_NE(automatic.report.details["smoothing_rule"].get<std::string>().find("one grid"), std::string::npos);
-  q.smoothing_mm = 0;
+  const auto automatic = FfdRegistration(q).run(mono.fixed, mono.moving, null_progress());
+  EXPECT_EQ(automatic.report.details["smoothing_mm"], nlohmann::json({1.0, 1.0, 1.0}));
+  EXPECT_NE(automatic.report.details["smoothing_rule"].get<std::string>().find("one contrast as measured"),
+            std::string::npos);
+  EXPECT_TRUE(automatic.report.details["contrast_relation"]["monotone"].get<bool>());
+  EXPECT_EQ(automatic.report.details["contrast_relation"]["direction"], 1);
+  const auto two_contrasts = FfdRegistration(q).run(multi.fixed, multi.moving, null_progress());
+  EXPECT_EQ(two_contrasts.report.details["smoothing_mm"], nlohmann::json({0.0, 0.0, 0.0}));
+  EXPECT_FALSE(two_contrasts.report.details["contrast_relation"]["monotone"].get<bool>());
+  EXPECT_NE(two_contrasts.report.details["smoothing_rule"].get<std::string>().find("one grid"), std::string::npos);
+  q.smoothing_voxels = 0.5;  // the measured rule is the given half voxel, bit for bit
   EXPECT_TRUE(identical_coefficients(automatic, FfdRegistration(q).run(mono.fixed, mono.moving, null_progress())));
+  q.smoothing_voxels = -1;
+  q.same_contrast = FfdSameContrast::No;
+  const auto unsmoothed = FfdRegistration(q).run(mono.fixed, mono.moving, null_progress());
+  EXPECT_EQ(unsmoothed.report.details["smoothing_mm"], nlohmann::json({0.0, 0.0, 0.0}));
+  EXPECT_TRUE(unsmoothed.report.details["contrast_relation"].is_null());  // declared: not measured
+  q.same_contrast = FfdSameContrast::Auto;
+  q.smoothing_mm = 0;
+  EXPECT_TRUE(identical_coefficients(unsmoothed, FfdRegistration(q).run(mono.fixed, mono.moving, null_progress())));
   q.smoothing_mm = 2;
   const auto smoothed = FfdRegistration(q).run(mono.fixed, mono.moving, null_progress());
   EXPECT_EQ(smoothed.report.details["smoothing_moving_mm"], nlohmann::json({2.0, 2.0, 2.0}));
-  EXPECT_GT(largest_coefficient_difference(automatic, smoothed), 0);
+  EXPECT_GT(largest_coefficient_difference(unsmoothed, smoothed), 0);
   q.smoothing_mm = std::nan("");
   EXPECT_THROW(FfdRegistration(q).run(mono.fixed, mono.moving, null_progress()), Error);
   q.smoothing_mm = -1;

@@ -13,6 +13,7 @@
 #include "engine.hpp"
 #include "reg/core/error.hpp"
 #include "reg/core/timer.hpp"
+#include "reg/register/contrast_relation.hpp"
 #include "reg/transform/affine_transform.hpp"
 
 namespace reg {
@@ -613,13 +614,27 @@ FfdOverlapRule ffd_resolve_overlap(const FfdParams& p, const Geometry& fixed, co
   return {FfdOverlap::FixedDomain, p.overlap_margin.value_or(margin), one_grid};
 }
 
-FfdSmoothing ffd_resolve_smoothing(const FfdParams& p, const Geometry& fixed, const Geometry& moving) {
+bool ffd_smoothing_needs_contrast_test(const FfdParams& p, const Geometry& fixed, const Geometry& moving) {
+  return p.smoothing_mm < 0 && p.smoothing_voxels < 0 && p.same_contrast == FfdSameContrast::Auto &&
+         fixed.congruent(moving);
+}
+
+FfdSmoothing ffd_resolve_smoothing(const FfdParams& p, const Geometry& fixed, const Geometry& moving,
+                                   bool same_contrast) {
   if (p.smoothing_mm >= 0)
     return {Eigen::Vector3d::Constant(p.smoothing_mm), Eigen::Vector3d::Constant(p.smoothing_mm), "given (mm)"};
   if (p.smoothing_voxels >= 0)
     return {p.smoothing_voxels * fixed.spacing, p.smoothing_voxels * moving.spacing, "given (voxels)"};
-  if (fixed.congruent(moving)) return {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), "auto: none on one grid"};
-  return {kFfdTwoGridSmoothingVoxels * fixed.spacing, kFfdTwoGridSmoothingVoxels * moving.spacing,
+  if (fixed.congruent(moving)) {
+    if (p.same_contrast != FfdSameContrast::Auto) same_contrast = p.same_contrast == FfdSameContrast::Yes;
+    if (!same_contrast)
+      return {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), "auto: none on one grid (the contrasts differ)"};
+    return {kFfdAutoSmoothingVoxels * fixed.spacing, kFfdAutoSmoothingVoxels * moving.spacing,
+            p.same_contrast == FfdSameContrast::Yes
+                ? "auto: half a voxel of each image along each axis (one grid, one contrast as declared)"
+                : "auto: half a voxel of each image along each axis (one grid, one contrast as measured)"};
+  }
+  return {kFfdAutoSmoothingVoxels * fixed.spacing, kFfdAutoSmoothingVoxels * moving.spacing,
           "auto: half a voxel of each image along each axis (two grids)"};
 }
 
@@ -776,7 +791,20 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   require(p.bending_continuation >= 1 && std::isfinite(p.bending_continuation), "ffd: bending_continuation must be >= 1");
   require(std::isfinite(p.smoothing_mm) && std::isfinite(p.smoothing_voxels),
           "ffd: smoothing_mm and smoothing_voxels must be finite (< 0: automatic)");
-  const FfdSmoothing smoothing = ffd_resolve_smoothing(p, fixed_in.geometry, moving_in.geometry);
+  // The contrast test (only where the automatic smoothing reads it): on the inputs as they stand
+  // under the initial transform.
+  // Where the test itself fails (constant images, an empty mask, no overlap) the pair counts as of
+  // two contrasts, and prepare_pair below refuses it with the pair's own error.
+  std::optional<ContrastRelation> contrast;
+  if (ffd_smoothing_needs_contrast_test(p, fixed_in.geometry, moving_in.geometry)) {
+    try {
+      contrast = measure_contrast_relation(fixed_in, moving_in, mask_ ? &*mask_ : nullptr, initial_.get(), {}, "ffd");
+    } catch (const Error&) {
+      contrast.reset();
+    }
+  }
+  const FfdSmoothing smoothing =
+      ffd_resolve_smoothing(p, fixed_in.geometry, moving_in.geometry, contrast && contrast->monotone);
   detail::PairSetup setup = detail::PairSetup::from(p);
   setup.smoothing_fixed_mm = smoothing.fixed_mm;
   setup.smoothing_moving_mm = smoothing.moving_mm;
@@ -1000,6 +1028,15 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"smoothing_mm", {smoothing.fixed_mm[0], smoothing.fixed_mm[1], smoothing.fixed_mm[2]}},
                  {"smoothing_moving_mm", {smoothing.moving_mm[0], smoothing.moving_mm[1], smoothing.moving_mm[2]}},
                  {"smoothing_rule", smoothing.rule},
+                 {"same_contrast", p.same_contrast == FfdSameContrast::Yes  ? "yes"
+                                   : p.same_contrast == FfdSameContrast::No ? "no"
+                                                                             : "auto"},
+                 {"contrast_relation", contrast ? nlohmann::json{{"monotone", contrast->monotone},
+                                                                 {"direction", contrast->direction},
+                                                                 {"correlation_ratio", contrast->correlation_ratio},
+                                                                 {"monotone_fraction", contrast->monotone_fraction},
+                                                                 {"samples", contrast->samples}}
+                                                : nlohmann::json()},
                  {"interpolation", interpolation_name(p.interpolation)},
                  {"bending", p.bending},
                  {"bending_coarsest", p.bending_coarsest},

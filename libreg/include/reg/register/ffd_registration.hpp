@@ -64,6 +64,7 @@ const char* ffd_optimiser_name(FfdOptimiser o);
 // test's; docs/register.md, session 13). On two grids margin 3 beats 2 (2 mm offset seeds 1-3:
 // 0.213 against 0.254 mm mono-modal).
 enum class FfdOverlap { Drop, FixedDomain, Auto };
+enum class FfdSameContrast { Auto, Yes, No };
 const char* ffd_overlap_name(FfdOverlap o);
 inline constexpr double kFfdOverlapMarginOneGrid = 2;  // voxels of the level's moving image
 inline constexpr double kFfdOverlapMarginTwoGrids = 3;
@@ -186,9 +187,17 @@ struct FfdParams {
   // prefers the phases whose blur matches, not the truth. Smoothing both images by about half a
   // voxel makes that phase-dependent part small against the blur they share (the fixed image alone
   // would add a blur mismatch: an offset-grid identity pair then gets a 0.14 mm spurious field, both
-  // alike keep it at 0.006). docs/register.md, session 15.
+  // alike keep it at 0.006). docs/register.md, session 15. Since session 16 the same on one grid
+  // for a pair of one contrast (same_contrast below).
   double smoothing_mm = -1;
   double smoothing_voxels = -1;
+  // Whether the pair shares a contrast (the moving intensity a monotone function of the fixed one),
+  // for the automatic smoothing on one grid: Auto measures it at the start (contrast_relation.hpp),
+  // Yes / No declare it. Session 16: on one grid, smoothing helps same-contrast pairs (it takes away
+  // the reward NMI gives a field for averaging the moving image's noise by interpolation) but costs
+  // pairs whose contrasts differ non-monotonically (it mixes tissues that the second contrast does not
+  // map along one line).
+  FfdSameContrast same_contrast = FfdSameContrast::Auto;
   // Samples that leave the moving image (session 5b, FfdOverlap above) and, for FixedDomain, the
   // margin in voxels of the level's moving image that a sample must lie inside at the level's start
   // (unset: kFfdOverlapMarginOneGrid on congruent grids, kFfdOverlapMarginTwoGrids otherwise).
@@ -225,15 +234,24 @@ struct FfdOverlapRule {
 FfdOverlapRule ffd_resolve_overlap(const FfdParams& p, const Geometry& fixed, const Geometry& moving);
 
 // Both images' smoothing (FfdParams::smoothing_mm / smoothing_voxels), σ in mm per grid axis of
-// each image: given values as given; automatic: on two grids kFfdTwoGridSmoothingVoxels of each
-// image's voxel along each axis, on one grid (where at u = 0 every sample sits on a moving voxel
-// centre) none. `rule` names why.
-inline constexpr double kFfdTwoGridSmoothingVoxels = 0.5;
+// each image: given values as given; automatic: kFfdAutoSmoothingVoxels of each image's voxel along
+// each axis on two grids, and on one grid (where at u = 0 every sample sits on a moving voxel
+// centre) for a pair of one contrast; none for one-grid pairs whose contrasts differ.
+// `same_contrast`: the measured relation's verdict (contrast_relation.hpp; read on one grid only,
+// and overridden by FfdParams::same_contrast Yes / No). `rule` names why.
+// Measured (docs/register.md, sessions 15-16): two grids, every metric; one grid, NMI on the
+// mono-modal phantom pairs, seeds 1-5: 0.085 -> 0.068 mm at 0.684 mm, 0.093 -> 0.080 at 1.368 mm,
+// 0.202 -> 0.191 at 2 mm; the multimodal one-grid pairs lose with it (0.198 -> 0.23 at 0.684 mm).
+inline constexpr double kFfdAutoSmoothingVoxels = 0.5;
 struct FfdSmoothing {
   Eigen::Vector3d fixed_mm = Eigen::Vector3d::Zero(), moving_mm = Eigen::Vector3d::Zero();
   std::string rule;
 };
-FfdSmoothing ffd_resolve_smoothing(const FfdParams& p, const Geometry& fixed, const Geometry& moving);
+FfdSmoothing ffd_resolve_smoothing(const FfdParams& p, const Geometry& fixed, const Geometry& moving,
+                                   bool same_contrast = false);
+// Whether ffd_resolve_smoothing reads the contrast relation for this pair (automatic, one grid, and
+// FfdParams::same_contrast Auto): only then does a run measure it.
+bool ffd_smoothing_needs_contrast_test(const FfdParams& p, const Geometry& fixed, const Geometry& moving);
 
 // Named settings along the speed-accuracy trade (session 11; docs/register.md). Default: FfdParams{}.
 // Quick: the coarse levels capped at 32 samples per control point, the edge-favouring draw at weight 1
