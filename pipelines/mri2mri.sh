@@ -52,9 +52,9 @@ log() { echo "mri2mri: $*" >&2; }
 
 # Speed-accuracy presets: voxel size, truth and model FE cell sizes (mm), FFD settings, optimiser budget.
 case "$preset" in
-  ci)   VOXEL="4 4 6";     TRUTH_CELL=10; CELL=15; FFD_ARGS="--spacing 16 --levels 2 --metric ncc --max-iterations 30 --overlap drop"; SHAPE_EVAL=8;  MAXEVAL=5 ;;
-  demo) VOXEL="3 3 5";     TRUTH_CELL=7;  CELL=8;  FFD_ARGS="--spacing 12 --levels 3 --metric ncc --max-iterations 40 --overlap drop"; SHAPE_EVAL=14; MAXEVAL=20 ;;
-  full) VOXEL="1.5 1.5 2.5"; TRUTH_CELL=5; CELL=7; FFD_ARGS="--spacing 10 --levels 3 --metric ncc --max-iterations 80 --overlap drop"; SHAPE_EVAL=20; MAXEVAL=25 ;;
+  ci)   VOXEL="4 4 6";     TRUTH_CELL=10; CELL=15; FFD_ARGS="--spacing 16 --levels 2 --metric ncc --max-iterations 30 --overlap drop --smoothing 0"; SHAPE_EVAL=8;  MAXEVAL=5 ;;
+  demo) VOXEL="3 3 5";     TRUTH_CELL=7;  CELL=8;  FFD_ARGS="--spacing 12 --levels 3 --metric ncc --max-iterations 40 --overlap drop --smoothing 0"; SHAPE_EVAL=14; MAXEVAL=20 ;;
+  full) VOXEL="1.5 1.5 2.5"; TRUTH_CELL=5; CELL=7; FFD_ARGS="--spacing 10 --levels 3 --metric ncc --max-iterations 80 --overlap drop --smoothing 0"; SHAPE_EVAL=20; MAXEVAL=25 ;;
   *) echo "mri2mri.sh: unknown preset $preset" >&2; exit 2 ;;
 esac
 # --overlap drop (reg-ffd's auto before session 13): the volunteers' images share one grid and their
@@ -64,6 +64,10 @@ esac
 # NCC, not the seed's NMI (same T2 contrast in prone and supine). NMI used to stall on these pairs
 # (trilinear sampling); since cubic sampling it registers them, but re-measured on the demo preset
 # (session 5, docs/mri2mri.md) it lands v2 at -10 % / +6.7 % against NCC's -2.1 % / +2.0 %.
+# --smoothing 0: reg-ffd smooths a one-grid pair of one contrast by half a voxel since session 16;
+# re-measured on the demo preset it improves the verification (T_r vs the known 4 mm ramp: v1 0.207
+# -> 0.170, v2 0.376 -> 0.315 mm) but v2's θ* misses the 5 % goal (-10.8 % / +9.3 %, T vs the true
+# motion 0.145 -> 0.182 mm; docs/mri2mri.md, session 16), so the pipeline keeps the unsmoothed FFD.
 # --ffd "... --metric nmi" selects NMI (and NMI for the affine step).
 AFFINE_ARGS="--metric ncc"
 [[ -n "$cell" ]] && CELL="$cell"

@@ -22,7 +22,9 @@
 # regfem-default is --preset default (the settings below a million voxels, at any size). regfem-smooth
 # is reg-ffd with both images smoothed by half the in-plane voxel along every axis (--smoothing VOXEL/2;
 # session 15; on two grids the default smooths by half a voxel per axis, so there the row differs only
-# through-plane; on one grid it helps the mono-modal pairs little and costs the multimodal ones).
+# through-plane; since session 16 the same on one grid for the mono-modal pairs, which the contrast
+# test finds of one contrast; on the one-grid multimodal pairs, left unsmoothed by the default, the
+# row costs accuracy).
 # The pairs (bench-ffd prepare --render analytic, the default): fixed and moving rendered from the
 # phantom's analytic anatomy like two acquisitions (own noise each; the multi-modal moving image
 # in a second contrast applied per partial-volume sub-sample). Secondary rows mono-resample /

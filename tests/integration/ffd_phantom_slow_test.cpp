@@ -93,8 +93,10 @@ TEST(FfdPhantom, RecoversTheKnownWarpInsideTheBreast) {
   std::printf("mono-modal: RMSE %.3f mm (max %.3f, before %.3f) in %.1f s, det J min %.3f\n", e.rmse, e.max, e.before,
               r.report.seconds, r.report.details["jacobian_min"].get<double>());
   EXPECT_LE(e.rmse, 0.3);   // issue 4's acceptance
-  // Regression guard: measured 0.185 mm (phantom seeds 2-5: 0.202, 0.187, 0.215, 0.212) with
-  // session 14's NMI bending 600; 0.248 mm with 300 and session 13's overlap rule (docs/register.md).
+  // Regression guard: measured 0.195 mm (phantom seeds 2-5: 0.191, 0.144, 0.199, 0.169) since
+  // session 16 smooths a one-grid pair of one contrast; 0.185 mm (seeds 2-5: 0.202, 0.187, 0.215,
+  // 0.212) unsmoothed with session 14's NMI bending 600; 0.248 mm with 300 and session 13's overlap
+  // rule (docs/register.md).
   EXPECT_LE(e.rmse, 0.21);
   EXPECT_GT(r.report.details["jacobian_min"].get<double>(), 0);
   EXPECT_EQ(r.report.details["folded_fraction"].get<double>(), 0);
@@ -129,9 +131,11 @@ TEST(FfdPhantom, QuickPresetRecoversTheKnownWarp) {
 }
 
 // Issue 4: the multi-modal RMSE within 1.5x of the mono-modal one. Measured (defaults, this
-// pair): 0.266 vs 0.185 mm, 1.44x (session 14's NMI bending 600; session 13's 300: 0.290 vs 0.248,
-// 1.17x); phantom seeds 2-5 (bench-ffd prepare --seed): 1.27x, 1.49x, 1.35x, 1.17x — met on every
-// seed since session 14 (docs/register.md).
+// pair): 0.266 vs 0.195 mm, 1.37x (session 16: the mono-modal run smoothed, the multi-modal one not,
+// its contrasts differing; session 14's unsmoothed 0.266 vs 0.185, 1.44x; session 13's bending 300:
+// 0.290 vs 0.248, 1.17x); phantom seeds 2-5 (bench-ffd prepare --seed): 1.34x, 1.93x, 1.46x, 1.47x
+// (session 14: 1.27x, 1.49x, 1.35x, 1.17x; seed 3's mono-modal run went from 0.187 to 0.144 mm;
+// docs/register.md).
 TEST(FfdPhantom, MultiModalWithANonMonotonicRemap) {
   const auto& f = fixture();
   const auto r = FfdRegistration().run(f.warped.image, f.second_contrast, null_progress());
@@ -179,6 +183,38 @@ TEST(FfdPhantom, AutomaticSmoothingOfBothImagesHelpsOnTwoGrids) {
   EXPECT_LT(es, 0.8 * ep);
   EXPECT_LE(es, 0.16);   // regression guard
   EXPECT_GT(smoothed.report.details["jacobian_min"].get<double>(), 0);
+
+}
+
+// One grid (session 16): the phantom's own 0.684 x 0.684 x 2.5 mm voxels, the prone image as the
+// moving one, NMI with what reg-ffd runs there (--preset auto: the quick preset's values from a
+// million fixed voxels up). The contrast test finds one contrast and the automatic smoothing (0.342,
+// 0.342, 1.25 mm) beats none: measured here 0.065 against 0.090 mm (seeds 1-5 through the tools: 0.068 against
+// 0.085 mm, every seed better; at 1.368 mm the gain, 0.080 against 0.093, is of the order of what a
+// float-rounded voxel size changes on one pair, so it is not asserted there).
+TEST(FfdPhantom, AutomaticSmoothingHelpsAPairOfOneContrastOnOneGrid) {
+  BreastPhantomParams pp;
+  pp.voxel_size_mm = {0.684, 0.684, 2.5};
+  const BreastPhantom phantom = generate_breast_phantom(pp, null_progress());
+  const BreastPhantomModel model(phantom.params);
+  KnownWarpParams wp;
+  wp.amplitude_mm = 10;
+  WarpRenderOptions ro;
+  ro.render = WarpRender::Analytic;
+  const WarpedPhantom warped = apply_known_warp(phantom, KnownWarp::for_phantom(model, wp), null_progress(), ro);
+  FfdParams q = ffd_preset_params(ffd_resolve_preset(FfdPreset::Auto, warped.image.geometry));
+  const auto one = FfdRegistration(q).run(warped.image, phantom.image, null_progress());
+  q.same_contrast = FfdSameContrast::No;
+  const auto plain = FfdRegistration(q).run(warped.image, phantom.image, null_progress());
+  const double e1 = breast_error(one.transform, warped).rmse, e1p = breast_error(plain.transform, warped).rmse;
+  std::printf("one grid, 0.684 mm, NMI: RMSE %.3f mm with the automatic smoothing, %.3f without\n", e1, e1p);
+  EXPECT_TRUE(one.report.details["contrast_relation"]["monotone"].get<bool>());
+  EXPECT_NEAR(one.report.details["smoothing_moving_mm"][0].get<double>(), 0.342, 1e-6);
+  EXPECT_NEAR(one.report.details["smoothing_moving_mm"][2].get<double>(), 1.25, 1e-6);
+  EXPECT_EQ(plain.report.details["smoothing_mm"], nlohmann::json({0.0, 0.0, 0.0}));
+  EXPECT_LT(e1, 0.9 * e1p);
+  EXPECT_LE(e1, 0.08);   // regression guard
+  EXPECT_GT(one.report.details["jacobian_min"].get<double>(), 0);
 }
 
 namespace {
