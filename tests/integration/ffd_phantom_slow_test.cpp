@@ -83,6 +83,27 @@ FieldError breast_error(const BSplineTransform& t, const WarpedPhantom& w) {
 
 double mono_rmse = -1;
 
+// The prone phantom at in-plane voxel `voxel_mm` (2.5 mm slices) and its analytic render under the
+// known warp of 10 mm: the fixed image of the sessions-15/16 tests.
+struct WarpedPair {
+  BreastPhantom phantom;
+  BreastPhantomModel model;
+  WarpedPhantom warped;
+  static BreastPhantom prone(double voxel_mm) {
+    BreastPhantomParams pp;
+    pp.voxel_size_mm = {voxel_mm, voxel_mm, 2.5};
+    return generate_breast_phantom(pp, null_progress());
+  }
+  static WarpedPhantom warp(const BreastPhantom& phantom, const BreastPhantomModel& model) {
+    KnownWarpParams wp;
+    wp.amplitude_mm = 10;
+    WarpRenderOptions ro;
+    ro.render = WarpRender::Analytic;
+    return apply_known_warp(phantom, KnownWarp::for_phantom(model, wp), null_progress(), ro);
+  }
+  explicit WarpedPair(double voxel_mm) : phantom(prone(voxel_mm)), model(phantom.params), warped(warp(phantom, model)) {}
+};
+
 }  // namespace
 
 TEST(FfdPhantom, RecoversTheKnownWarpInsideTheBreast) {
@@ -156,15 +177,10 @@ TEST(FfdPhantom, MultiModalWithANonMonotonicRemap) {
 // here 0.117 against 0.189 mm (NMI over seeds 1-3 through the tools: 0.111 against 0.145 mm;
 // docs/register.md, session 15).
 TEST(FfdPhantom, AutomaticSmoothingOfBothImagesHelpsOnTwoGrids) {
-  BreastPhantomParams pp;
-  pp.voxel_size_mm = {1.368, 1.368, 2.5};
-  const BreastPhantom phantom = generate_breast_phantom(pp, null_progress());
-  const BreastPhantomModel model(phantom.params);
-  KnownWarpParams wp;
-  wp.amplitude_mm = 10;
-  WarpRenderOptions ro;
-  ro.render = WarpRender::Analytic;
-  const WarpedPhantom warped = apply_known_warp(phantom, KnownWarp::for_phantom(model, wp), null_progress(), ro);
+  const WarpedPair pair(1.368);
+  const BreastPhantom& phantom = pair.phantom;
+  const BreastPhantomModel& model = pair.model;
+  const WarpedPhantom& warped = pair.warped;
   Geometry g = phantom.image.geometry;
   g.origin += g.direction * (0.5 * g.spacing);
   PhantomRenderOptions mo;
@@ -183,25 +199,18 @@ TEST(FfdPhantom, AutomaticSmoothingOfBothImagesHelpsOnTwoGrids) {
   EXPECT_LT(es, 0.8 * ep);
   EXPECT_LE(es, 0.16);   // regression guard
   EXPECT_GT(smoothed.report.details["jacobian_min"].get<double>(), 0);
-
 }
 
 // One grid (session 16): the phantom's own 0.684 x 0.684 x 2.5 mm voxels, the prone image as the
 // moving one, NMI with what reg-ffd runs there (--preset auto: the quick preset's values from a
 // million fixed voxels up). The contrast test finds one contrast and the automatic smoothing (0.342,
-// 0.342, 1.25 mm) beats none: measured here 0.065 against 0.090 mm (seeds 1-5 through the tools: 0.068 against
-// 0.085 mm, every seed better; at 1.368 mm the gain, 0.080 against 0.093, is of the order of what a
-// float-rounded voxel size changes on one pair, so it is not asserted there).
+// 0.342, 1.25 mm) beats none: measured here 0.065 against 0.090 mm (seeds 1-5 through the tools:
+// 0.068 against 0.085 mm, every seed better; at 1.368 mm the gain, 0.080 against 0.093, is of the
+// order of what a float-rounded voxel size changes on one pair, so it is not asserted there).
 TEST(FfdPhantom, AutomaticSmoothingHelpsAPairOfOneContrastOnOneGrid) {
-  BreastPhantomParams pp;
-  pp.voxel_size_mm = {0.684, 0.684, 2.5};
-  const BreastPhantom phantom = generate_breast_phantom(pp, null_progress());
-  const BreastPhantomModel model(phantom.params);
-  KnownWarpParams wp;
-  wp.amplitude_mm = 10;
-  WarpRenderOptions ro;
-  ro.render = WarpRender::Analytic;
-  const WarpedPhantom warped = apply_known_warp(phantom, KnownWarp::for_phantom(model, wp), null_progress(), ro);
+  const WarpedPair pair(0.684);
+  const BreastPhantom& phantom = pair.phantom;
+  const WarpedPhantom& warped = pair.warped;
   FfdParams q = ffd_preset_params(ffd_resolve_preset(FfdPreset::Auto, warped.image.geometry));
   const auto one = FfdRegistration(q).run(warped.image, phantom.image, null_progress());
   q.same_contrast = FfdSameContrast::No;
