@@ -86,6 +86,9 @@ expect_fail "coarse-bins" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving m
   --min-step-fraction 0.001 --smoothing 1.5 --report ffd5.json
 "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --output-field U6.nii.gz --levels 1 \
   --max-iterations 2 --same-contrast no --report ffd6.json
+# Without --quiet the contrast test's verdict is one note on stderr.
+"$bin/reg-ffd" --fixed fixed.nii.gz --moving moving.nii.gz --output-field U7.nii.gz --levels 1 --max-iterations 1 2> ffd7.err
+grep -q "contrast test: monotone (increasing).*; smoothing 1 1 1 mm" ffd7.err || { echo "no contrast note:"; cat ffd7.err; exit 1; }
 expect_fail "same-contrast" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --same-contrast maybe --output-field bad.nii.gz
 "$PY" - <<'PY'
 import json

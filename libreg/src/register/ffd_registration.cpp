@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
 #include <functional>
 #include <limits>
@@ -805,6 +806,12 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   }
   const FfdSmoothing smoothing =
       ffd_resolve_smoothing(p, fixed_in.geometry, moving_in.geometry, contrast && contrast->monotone);
+  if (contrast) {
+    char sigma[96];
+    std::snprintf(sigma, sizeof sigma, "%.3g %.3g %.3g mm", smoothing.fixed_mm[0], smoothing.fixed_mm[1],
+                  smoothing.fixed_mm[2]);
+    progress.message("ffd: contrast test: " + contrast->summary() + "; smoothing " + sigma);
+  }
   detail::PairSetup setup = detail::PairSetup::from(p);
   setup.smoothing_fixed_mm = smoothing.fixed_mm;
   setup.smoothing_moving_mm = smoothing.moving_mm;
