@@ -1273,13 +1273,15 @@ TEST(FfdRegistration, SmoothingIsAutomaticOnTwoGridsAndForOneContrast) {
   const auto two_contrasts = FfdRegistration(q).run(multi.fixed, multi.moving, null_progress());
   EXPECT_EQ(two_contrasts.report.details["smoothing_mm"], nlohmann::json({0.0, 0.0, 0.0}));
   EXPECT_FALSE(two_contrasts.report.details["contrast_relation"]["monotone"].get<bool>());
-  EXPECT_NE(two_contrasts.report.details["smoothing_rule"].get<std::string>().find("one grid"), std::string::npos);
+  EXPECT_NE(two_contrasts.report.details["smoothing_rule"].get<std::string>().find("two contrasts as measured"),
+            std::string::npos);
   q.smoothing_voxels = 0.5;  // the measured rule is the given half voxel, bit for bit
   EXPECT_TRUE(identical_coefficients(automatic, FfdRegistration(q).run(mono.fixed, mono.moving, null_progress())));
   q.smoothing_voxels = -1;
   q.same_contrast = FfdSameContrast::No;
   const auto unsmoothed = FfdRegistration(q).run(mono.fixed, mono.moving, null_progress());
   EXPECT_EQ(unsmoothed.report.details["smoothing_mm"], nlohmann::json({0.0, 0.0, 0.0}));
+  EXPECT_NE(unsmoothed.report.details["smoothing_rule"].get<std::string>().find("as declared"), std::string::npos);
   EXPECT_TRUE(unsmoothed.report.details["contrast_relation"].is_null());  // declared: not measured
   q.same_contrast = FfdSameContrast::Auto;
   q.smoothing_mm = 0;

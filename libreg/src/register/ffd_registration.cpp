@@ -629,7 +629,9 @@ FfdSmoothing ffd_resolve_smoothing(const FfdParams& p, const Geometry& fixed, co
   if (fixed.congruent(moving)) {
     if (p.same_contrast != FfdSameContrast::Auto) same_contrast = p.same_contrast == FfdSameContrast::Yes;
     if (!same_contrast)
-      return {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), "auto: none on one grid (the contrasts differ)"};
+      return {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
+              p.same_contrast == FfdSameContrast::No ? "auto: none on one grid (two contrasts as declared)"
+                                                     : "auto: none on one grid (two contrasts as measured)"};
     return {kFfdAutoSmoothingVoxels * fixed.spacing, kFfdAutoSmoothingVoxels * moving.spacing,
             p.same_contrast == FfdSameContrast::Yes
                 ? "auto: half a voxel of each image along each axis (one grid, one contrast as declared)"

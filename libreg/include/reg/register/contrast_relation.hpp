@@ -35,7 +35,8 @@ struct ContrastRelation {
   int direction = 0;             // +1 increasing, −1 decreasing (the better isotonic fit)
   bool monotone = false;         // R²_mono ≥ kMonotoneShareOfDependence · η² (and η² > 0)
   std::size_t samples = 0;       // samples that entered
-  std::string summary() const;   // one line for reports: "monotone (increasing): R² 0.93 of η² 0.95"
+  // One line for notes: "monotone (increasing): R2 0.917 of eta2 0.917, 198453 samples".
+  std::string summary() const;
 };
 
 // Throws (naming `what`) when fewer than 100 samples overlap, or the images are constant there.
