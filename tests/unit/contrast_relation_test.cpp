@@ -132,4 +132,13 @@ TEST(ContrastRelation, ExtremesGiveClearErrorsOrLeaveNonFiniteVoxelsOut) {
   ContrastRelationParams few;
   few.bins = 2;
   EXPECT_THROW(measure_contrast_relation(ramp, ramp, nullptr, nullptr, few), std::exception);
+  few.bins = 64;
+  few.max_samples = 199;
+  EXPECT_THROW(measure_contrast_relation(ramp, ramp, nullptr, nullptr, few), std::exception);
+
+  // The stride at its smallest cap: 768 voxels, at most 200 kept (every 4th), and the verdict stands.
+  few.max_samples = 200;
+  const ContrastRelation strided = measure_contrast_relation(ramp, ramp, nullptr, nullptr, few);
+  EXPECT_EQ(strided.samples, 192u);
+  EXPECT_TRUE(strided.monotone);
 }

@@ -65,7 +65,9 @@ ContrastRelation measure_contrast_relation(const ImageF& fixed, const ImageF& mo
                                            const Transform* initial, const ContrastRelationParams& params,
                                            const std::string& what) {
   require(params.bins >= 4, what + ": the contrast test needs at least 4 bins");
-  require(params.max_samples >= 100, what + ": the contrast test needs at least 100 samples");
+  // A stride of ceil(candidates / max_samples) keeps more than max_samples / 2 of them: ≥ 200 leaves
+  // the 100 the test needs wherever that many voxels overlap.
+  require(params.max_samples >= 200, what + ": the contrast test needs max_samples >= 200");
   if (fixed_mask) require_congruent(fixed.geometry, "fixed image", fixed_mask->geometry, "fixed mask");
   const std::size_t n = fixed.voxels.size();
   std::size_t candidates = 0;

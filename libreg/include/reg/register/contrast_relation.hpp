@@ -26,7 +26,7 @@ inline constexpr double kMonotoneShareOfDependence = 0.97;
 
 struct ContrastRelationParams {
   int bins = 64;                     // fixed-intensity bins (≥ 4)
-  std::size_t max_samples = 200000;  // fixed voxels visited at most (a stride over the mask)
+  std::size_t max_samples = 200000;  // fixed voxels visited at most (a stride over the mask; ≥ 200)
 };
 
 struct ContrastRelation {
