@@ -91,7 +91,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0, 8));
   tool.app.add_option("--smoothing", p.smoothing_mm,
                       "Gaussian sigma (mm) of both images along every axis before the pyramid (default: automatic, on two "
-                      "grids half a voxel of each image along each axis, on one grid none; the report's smoothing_rule says which)")
+                      "grids half a voxel of each image along each axis, on one grid the same for a pair of one contrast "
+                      "(--same-contrast) and none otherwise; the report's smoothing_rule says which)")
       ->check(CLI::Range(0.0, 100.0));
   tool.app.add_option("--smoothing-voxels", p.smoothing_voxels,
                       "Gaussian sigma of both images as a fraction of each image's voxel along each axis (instead of --smoothing)")
@@ -146,9 +147,7 @@ int main(int argc, char** argv) {
     p.overlap = overlap == "fixed-domain" ? reg::FfdOverlap::FixedDomain
                 : overlap == "drop"       ? reg::FfdOverlap::Drop
                                           : reg::FfdOverlap::Auto;
-    p.same_contrast = same_contrast == "yes"  ? reg::FfdSameContrast::Yes
-                      : same_contrast == "no" ? reg::FfdSameContrast::No
-                                              : reg::FfdSameContrast::Auto;
+    p.same_contrast = reg::parse_ffd_same_contrast(same_contrast);
     p.normalise_metric = normalise == "on" ? reg::MetricNormalisation::On : reg::MetricNormalisation::Off;
     p.optimiser = optimiser == "lbfgs" ? reg::FfdOptimiser::LBFGS : reg::FfdOptimiser::CG;
     reg::FfdRegistration ffd(p);

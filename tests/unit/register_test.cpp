@@ -1250,6 +1250,9 @@ TEST(FfdRegistration, SmoothingIsAutomaticOnTwoGridsAndForOneContrast) {
   EXPECT_TRUE(ffd_resolve_smoothing(p, fixed, fixed, false).moving_mm.isApprox(0.5 * fixed.spacing));
   EXPECT_NE(ffd_resolve_smoothing(p, fixed, fixed, false).rule.find("declared"), std::string::npos);
   p.same_contrast = FfdSameContrast::Auto;
+  for (FfdSameContrast c : {FfdSameContrast::Auto, FfdSameContrast::Yes, FfdSameContrast::No})
+    EXPECT_EQ(parse_ffd_same_contrast(ffd_same_contrast_name(c)), c);
+  EXPECT_THROW(parse_ffd_same_contrast("maybe"), Error);
   p.smoothing_voxels = 1;
   EXPECT_FALSE(ffd_smoothing_needs_contrast_test(p, fixed, fixed));
   EXPECT_EQ(ffd_resolve_smoothing(p, fixed, fixed).fixed_mm, fixed.spacing);

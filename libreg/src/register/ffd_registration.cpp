@@ -627,15 +627,12 @@ FfdSmoothing ffd_resolve_smoothing(const FfdParams& p, const Geometry& fixed, co
   if (p.smoothing_voxels >= 0)
     return {p.smoothing_voxels * fixed.spacing, p.smoothing_voxels * moving.spacing, "given (voxels)"};
   if (fixed.congruent(moving)) {
-    if (p.same_contrast != FfdSameContrast::Auto) same_contrast = p.same_contrast == FfdSameContrast::Yes;
-    if (!same_contrast)
-      return {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
-              p.same_contrast == FfdSameContrast::No ? "auto: none on one grid (two contrasts as declared)"
-                                                     : "auto: none on one grid (two contrasts as measured)"};
+    const bool declared = p.same_contrast != FfdSameContrast::Auto;
+    const std::string how = declared ? "as declared" : "as measured";
+    if (declared ? p.same_contrast == FfdSameContrast::No : !same_contrast)
+      return {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), "auto: none on one grid (two contrasts " + how + ")"};
     return {kFfdAutoSmoothingVoxels * fixed.spacing, kFfdAutoSmoothingVoxels * moving.spacing,
-            p.same_contrast == FfdSameContrast::Yes
-                ? "auto: half a voxel of each image along each axis (one grid, one contrast as declared)"
-                : "auto: half a voxel of each image along each axis (one grid, one contrast as measured)"};
+            "auto: half a voxel of each image along each axis (one grid, one contrast " + how + ")"};
   }
   return {kFfdAutoSmoothingVoxels * fixed.spacing, kFfdAutoSmoothingVoxels * moving.spacing,
           "auto: half a voxel of each image along each axis (two grids)"};
@@ -705,6 +702,22 @@ const char* ffd_preset_name(FfdPreset p) {
     case FfdPreset::Default: break;
   }
   return "default";
+}
+
+const char* ffd_same_contrast_name(FfdSameContrast c) {
+  switch (c) {
+    case FfdSameContrast::Yes: return "yes";
+    case FfdSameContrast::No: return "no";
+    case FfdSameContrast::Auto: return "auto";
+  }
+  return "?";
+}
+
+FfdSameContrast parse_ffd_same_contrast(const std::string& name) {
+  if (name == "auto") return FfdSameContrast::Auto;
+  if (name == "yes") return FfdSameContrast::Yes;
+  if (name == "no") return FfdSameContrast::No;
+  fail("unknown same-contrast value '" + name + "' (auto, yes, no)");
 }
 
 FfdPreset parse_ffd_preset(const std::string& name) {
@@ -1037,9 +1050,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"smoothing_mm", {smoothing.fixed_mm[0], smoothing.fixed_mm[1], smoothing.fixed_mm[2]}},
                  {"smoothing_moving_mm", {smoothing.moving_mm[0], smoothing.moving_mm[1], smoothing.moving_mm[2]}},
                  {"smoothing_rule", smoothing.rule},
-                 {"same_contrast", p.same_contrast == FfdSameContrast::Yes  ? "yes"
-                                   : p.same_contrast == FfdSameContrast::No ? "no"
-                                                                             : "auto"},
+                 {"same_contrast", ffd_same_contrast_name(p.same_contrast)},
                  {"contrast_relation", contrast ? nlohmann::json{{"monotone", contrast->monotone},
                                                                  {"direction", contrast->direction},
                                                                  {"correlation_ratio", contrast->correlation_ratio},

@@ -65,6 +65,8 @@ const char* ffd_optimiser_name(FfdOptimiser o);
 // 0.213 against 0.254 mm mono-modal).
 enum class FfdOverlap { Drop, FixedDomain, Auto };
 enum class FfdSameContrast { Auto, Yes, No };
+const char* ffd_same_contrast_name(FfdSameContrast c);
+FfdSameContrast parse_ffd_same_contrast(const std::string& name);  // "auto" | "yes" | "no"; throws reg::Error otherwise
 const char* ffd_overlap_name(FfdOverlap o);
 inline constexpr double kFfdOverlapMarginOneGrid = 2;  // voxels of the level's moving image
 inline constexpr double kFfdOverlapMarginTwoGrids = 3;
