@@ -97,6 +97,13 @@ int main(int argc, char** argv) {
   tool.app.add_option("--smoothing-voxels", p.smoothing_voxels,
                       "Gaussian sigma of both images as a fraction of each image's voxel along each axis (instead of --smoothing)")
       ->check(CLI::Range(0.0, 10.0));
+  std::string affine_first = "none";
+  tool.app.add_option("--affine-first", affine_first,
+                      "An affine stage before the lattice levels (same images, mask, metric; at most 262144 samples a "
+                      "level), from --init if that is affine: none, rigid (6 DOF) or affine (12 DOF). For pairs whose "
+                      "motion reaches the borders of the field of view or weakly textured regions")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"none", "rigid", "affine"}));
   std::string same_contrast = "auto";
   tool.app.add_option("--same-contrast", same_contrast,
                       "Whether the moving contrast is a monotone function of the fixed one, for the automatic smoothing "
@@ -148,6 +155,7 @@ int main(int argc, char** argv) {
                 : overlap == "drop"       ? reg::FfdOverlap::Drop
                                           : reg::FfdOverlap::Auto;
     p.same_contrast = reg::parse_ffd_same_contrast(same_contrast);
+    p.affine_first = reg::parse_ffd_affine_first(affine_first);
     p.normalise_metric = normalise == "on" ? reg::MetricNormalisation::On : reg::MetricNormalisation::Off;
     p.optimiser = optimiser == "lbfgs" ? reg::FfdOptimiser::LBFGS : reg::FfdOptimiser::CG;
     reg::FfdRegistration ffd(p);

@@ -25,6 +25,10 @@
 # through-plane; since session 16 the same on one grid for the mono-modal pairs, which the contrast
 # test finds of one contrast; on the one-grid multimodal pairs, left unsmoothed by the default, the
 # row costs accuracy).
+# regfem-affine / regfem-rigid are reg-ffd --affine-first affine / rigid (session 17: an affine stage
+# inside reg-ffd before the lattice levels, for pairs whose motion reaches the borders of the field of
+# view); elastix-affine is its like for like, elastix's usual affine-then-B-spline recipe (elastix -p
+# affine -p bspline, Mattes MI both, the B-spline stage the zoo's above). Run them on GLOBAL_BUMP pairs.
 # The pairs (bench-ffd prepare --render analytic, the default): fixed and moving rendered from the
 # phantom's analytic anatomy like two acquisitions (own noise each; the multi-modal moving image
 # in a second contrast applied per partial-volume sub-sample). Secondary rows mono-resample /
@@ -101,6 +105,40 @@ cat > "$out/elastix_bspline.txt" <<'PAR'
 (AutomaticScalesEstimation "true")
 PAR
 
+# The affine stage of elastix-affine (its model zoo's affine recipe: 3 resolutions, Mattes MI,
+# adaptive SGD; no automatic initialisation: the pairs share their world frame).
+cat > "$out/elastix_affine.txt" <<'PAR'
+(FixedInternalImagePixelType "float")
+(MovingInternalImagePixelType "float")
+(FixedImageDimension 3)
+(MovingImageDimension 3)
+(UseDirectionCosines "true")
+(Registration "MultiResolutionRegistration")
+(Interpolator "BSplineInterpolator")
+(ResampleInterpolator "FinalBSplineInterpolator")
+(Resampler "DefaultResampler")
+(FixedImagePyramid "FixedSmoothingImagePyramid")
+(MovingImagePyramid "MovingSmoothingImagePyramid")
+(Optimizer "AdaptiveStochasticGradientDescent")
+(Transform "AffineTransform")
+(Metric "AdvancedMattesMutualInformation")
+(NumberOfHistogramBins 32)
+(NumberOfResolutions 3)
+(MaximumNumberOfIterations 250)
+(NumberOfSpatialSamples 2048)
+(NewSamplesEveryIteration "true")
+(ImageSampler "RandomCoordinate")
+(BSplineInterpolationOrder 1)
+(FinalBSplineInterpolationOrder 3)
+(DefaultPixelValue 0)
+(WriteResultImage "false")
+(ResultImagePixelType "float")
+(ResultImageFormat "nii.gz")
+(AutomaticTransformInitialization "false")
+(AutomaticScalesEstimation "true")
+(HowToCombineTransforms "Compose")
+PAR
+
 sed -e 's/(Metric "AdvancedMattesMutualInformation")/(Metric "NormalizedMutualInformation")/' \
   "$out/elastix_bspline.txt" > "$out/elastix_bspline_nmi.txt"
 # Like with like: reg-ffd's automatic final spacing is 5 fixed voxels, at most 10 mm (6.84 mm at
@@ -160,19 +198,19 @@ for pair in ${PAIRS:-$pairs mono-resample multi-resample}; do
   [ -f "$d/u_true.nii.gz" ] || "$bin/bench-ffd" prepare "$d" --voxel "$voxel" --seed "${SEED:-1}" --render $render $(case $pair in multi*) echo --multimodal ;; esac) \
     $(case $pair in *-offset) echo --moving-offset "$offset" ;; esac) ${PV_STEP:+--pv-step "$PV_STEP"} \
     ${GLOBAL_BUMP:+--global-bump "$GLOBAL_BUMP"}
-  tools="regfem regfem-quick regfem-default regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-1m-cap32 regfem-bins128 regfem-linear regfem-drop regfem-smooth elastix elastix-nmi $fine_peer plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
-  case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-quick regfem-default regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-drop regfem-smooth elastix elastix-nmi $fine_peer" ;; esac
+  tools="regfem regfem-quick regfem-default regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-1m-cap32 regfem-bins128 regfem-linear regfem-drop regfem-smooth regfem-affine regfem-rigid elastix elastix-nmi elastix-affine $fine_peer plastimatch"; [ $pair = mono ] && tools="$tools plastimatch-mse"
+  case $pair in *-resample) tools="regfem" ;; *-offset) tools="regfem regfem-quick regfem-default regfem-uniform regfem-edge1 regfem-all regfem-cap32 regfem-drop regfem-smooth regfem-affine regfem-rigid elastix elastix-nmi elastix-affine $fine_peer" ;; esac
   if [ -n "${TOOLS:-}" ]; then
     kept=""; for tool in $tools; do case " $TOOLS " in *" $tool "*) kept="$kept $tool" ;; esac; done; tools="$kept"
   fi
   for tool in $tools; do
     : > "$d/$tool.times"; : > "$d/$tool.cpu"
-    n=$repeats; case $tool in elastix-nmi|elastix-5vox|plastimatch*|regfem-drop|regfem-cap32|regfem-1m-cap32|regfem-bins128|regfem-uniform|regfem-edge1|regfem-smooth) n=$peer_repeats ;; esac
+    n=$repeats; case $tool in elastix-nmi|elastix-5vox|plastimatch*|regfem-drop|regfem-cap32|regfem-1m-cap32|regfem-bins128|regfem-uniform|regfem-edge1|regfem-smooth|regfem-rigid) n=$peer_repeats ;; esac
     case $pair/$tool in *-offset/elastix) n=$peer_repeats ;; esac
     for r in $(seq "$n"); do
       t0=$(now); cpu; c0=$CPU
       case $tool in
-        regfem|regfem-quick|regfem-default|regfem-uniform|regfem-edge1|regfem-all|regfem-cap32|regfem-1m-cap32|regfem-bins128|regfem-linear|regfem-drop|regfem-smooth)
+        regfem|regfem-quick|regfem-default|regfem-uniform|regfem-edge1|regfem-all|regfem-cap32|regfem-1m-cap32|regfem-bins128|regfem-linear|regfem-drop|regfem-smooth|regfem-affine|regfem-rigid)
           interp=cubic; [ $tool = regfem-linear ] && interp=linear
           overlap=auto; [ $tool = regfem-drop ] && overlap=drop
           samples=(); [ $tool = regfem-all ] && samples=(--max-samples 0)
@@ -184,15 +222,20 @@ for pair in ${PAIRS:-$pairs mono-resample multi-resample}; do
           [ $tool = regfem-quick ] && samples=(--preset quick)
           [ $tool = regfem-default ] && samples=(--preset default)
           [ $tool = regfem-smooth ] && samples=(--smoothing "$(awk -v v="$voxel" 'BEGIN {print v / 2}')")
+          [ $tool = regfem-affine ] && samples=(--affine-first affine)
+          [ $tool = regfem-rigid ] && samples=(--affine-first rigid)
           "$bin/reg-ffd" --quiet --threads "$threads" --fixed "$d/fixed.nii.gz" --moving "$d/moving.nii.gz" \
             --interpolation $interp --overlap $overlap "${samples[@]}" --output-field "$d/${tool}_u.nii.gz" --report "$d/$tool.json" ;;
-        elastix|elastix-nmi|elastix-5vox)
-          par="$out/elastix_bspline.txt"; [ $tool = elastix-nmi ] && par="$out/elastix_bspline_nmi.txt"
-          [ $tool = elastix-5vox ] && par="$out/elastix_bspline_5vox.txt"
+        elastix|elastix-nmi|elastix-5vox|elastix-affine)
+          par=(-p "$out/elastix_bspline.txt"); [ $tool = elastix-nmi ] && par=(-p "$out/elastix_bspline_nmi.txt")
+          [ $tool = elastix-5vox ] && par=(-p "$out/elastix_bspline_5vox.txt")
+          [ $tool = elastix-affine ] && par=(-p "$out/elastix_affine.txt" -p "$out/elastix_bspline.txt")
           rm -rf "$d/$tool"; mkdir -p "$d/$tool"
-          elastix -f "$d/fixed.nii.gz" -m "$d/moving.nii.gz" -p "$par" -out "$d/$tool" \
+          elastix -f "$d/fixed.nii.gz" -m "$d/moving.nii.gz" "${par[@]}" -out "$d/$tool" \
             -threads "$threads" > "$d/$tool/log.txt" 2>&1
-          transformix -def all -tp "$d/$tool/TransformParameters.0.txt" -out "$d/$tool" > "$d/$tool/tlog.txt" 2>&1 ;;
+          # The last stage's parameters chain the earlier ones: its field is the whole transform.
+          last=$(( ${#par[@]} / 2 - 1 ))
+          transformix -def all -tp "$d/$tool/TransformParameters.$last.txt" -out "$d/$tool" > "$d/$tool/tlog.txt" 2>&1 ;;
         plastimatch|plastimatch-mse)
           metric=mi; [ $tool = plastimatch-mse ] && metric=mse
           plastimatch_parms "$d" "$d/${tool}_u.nii.gz" $metric > "$d/$tool.parms"
@@ -231,6 +274,12 @@ if [ "${SWEEP_ONLY:-0}" != 1 ]; then
       "(elastix-nmi $(ratio "$(col "$p" elastix-nmi 6)" "$(col "$p" regfem-quick 6)")x)," \
       "RMSE regfem/elastix $(ratio "$(col "$p" regfem-quick 7)" "$(col "$p" elastix 7)")x" \
       "(elastix-nmi $(ratio "$(col "$p" regfem-quick 7)" "$(col "$p" elastix-nmi 7)")x)" >> "$table"
+  done
+  for p in $pairs; do
+    [ -n "$(col "$p" regfem-affine 6)" ] && [ -n "$(col "$p" elastix-affine 6)" ] || continue
+    echo "$p, affine first (regfem-affine / elastix-affine): CPU elastix/regfem" \
+      "$(ratio "$(col "$p" elastix-affine 6)" "$(col "$p" regfem-affine 6)")x," \
+      "RMSE regfem/elastix $(ratio "$(col "$p" regfem-affine 7)" "$(col "$p" elastix-affine 7)")x" >> "$table"
   done
   echo "multi / mono RMSE (regfem): $(ratio "$(col multi regfem 7)" "$(col mono regfem 7)")x" \
     "(resampled session-3 pair: $(ratio "$(col multi-resample regfem 7)" "$(col mono-resample regfem 7)")x)" >> "$table"

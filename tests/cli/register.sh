@@ -117,6 +117,31 @@ assert d['registration']['details']['spacing_floor_coarsest_voxels'] == 0, d
 q = json.load(open('ffd4.json'))
 assert q['preset_applied'] == 'quick' and q['fixed_voxels'] == d['fixed_voxels'], q   # named: applied as named
 PY
+# --affine-first (session 17): the affine stage runs inside reg-ffd from --init A.txt (affine) or none; its
+# model, matrix and registration are in the report, its result in the field; a field as --init is refused.
+"$bin/reg-ffd" --fixed fixed.nii.gz --moving moving.nii.gz --output-field U8.nii.gz --levels 1 --max-iterations 5 \
+  --affine-first affine --report ffd8.json 2> ffd8.err
+grep -q "affine first (affine): .* mm at the fixed image's centre" ffd8.err || { echo "no affine-first note:"; cat ffd8.err; exit 1; }
+"$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --output-field U9.nii.gz --levels 1 --max-iterations 5 \
+  --affine-first rigid --init A.txt --report ffd9.json
+"$PY" - <<'PY'
+import json, numpy as np, nibabel as nib
+for name, model in (('ffd8.json', 'affine'), ('ffd9.json', 'rigid')):
+    d = json.load(open(name))['registration']['details']
+    a = d['affine']
+    assert d['affine_first'] == model and a['model'] == model and a['registration']['filter'] == model + '-registration', d
+    m = np.array(a['matrix_ras'])
+    assert abs(m[0, 3] - 1.5) < 0.6, m                 # the pair's mean x shift, as reg-affine finds it
+    if model == 'rigid':
+        R = m[:3, :3]; assert np.abs(R.T @ R - np.eye(3)).max() < 1e-9, R
+u = np.asarray(nib.load('U8.nii.gz').dataobj)[:, :, :, 0, :]
+assert abs(u[6:26, 6:26, 6:26, 0].mean() - 1.5) < 0.6, u[..., 0].mean()   # the field includes the stage
+assert json.load(open('ffd4.json'))['registration']['details']['affine_first'] == 'none'
+assert json.load(open('ffd4.json'))['registration']['details']['affine'] is None
+PY
+expect_fail "affine first" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --init U2.nii.gz --affine-first rigid --output-field bad.nii.gz
+expect_fail "affine-first" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --affine-first similarity --output-field bad.nii.gz
+expect_fail "affine first" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving constant.nii.gz --affine-first affine --output-field bad.nii.gz
 expect_fail "preset" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --preset fast --output-field bad.nii.gz
 expect_fail "smoothing" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --smoothing -1 --output-field bad.nii.gz
 expect_fail "min-step-fraction" "$bin/reg-ffd" --quiet --fixed fixed.nii.gz --moving moving.nii.gz --min-step-fraction 0 --output-field bad.nii.gz

@@ -84,7 +84,8 @@ FieldError breast_error(const BSplineTransform& t, const WarpedPhantom& w) {
 double mono_rmse = -1;
 
 // The prone phantom at in-plane voxel `voxel_mm` (2.5 mm slices) and its analytic render under the
-// known warp of 10 mm: the fixed image of the sessions-15/16 tests.
+// known warp of 10 mm (and a motion of the field of view's borders, KnownWarpParams::border_motion_mm):
+// the fixed image of the sessions-15 to 17 tests.
 struct WarpedPair {
   BreastPhantom phantom;
   BreastPhantomModel model;
@@ -94,14 +95,16 @@ struct WarpedPair {
     pp.voxel_size_mm = {voxel_mm, voxel_mm, 2.5};
     return generate_breast_phantom(pp, null_progress());
   }
-  static WarpedPhantom warp(const BreastPhantom& phantom, const BreastPhantomModel& model) {
+  static WarpedPhantom warp(const BreastPhantom& phantom, const BreastPhantomModel& model, double border_motion_mm) {
     KnownWarpParams wp;
     wp.amplitude_mm = 10;
+    wp.border_motion_mm = border_motion_mm;
     WarpRenderOptions ro;
     ro.render = WarpRender::Analytic;
     return apply_known_warp(phantom, KnownWarp::for_phantom(model, wp), null_progress(), ro);
   }
-  explicit WarpedPair(double voxel_mm) : phantom(prone(voxel_mm)), model(phantom.params), warped(warp(phantom, model)) {}
+  explicit WarpedPair(double voxel_mm, double border_motion_mm = 0)
+      : phantom(prone(voxel_mm)), model(phantom.params), warped(warp(phantom, model, border_motion_mm)) {}
 };
 
 }  // namespace
@@ -224,6 +227,26 @@ TEST(FfdPhantom, AutomaticSmoothingHelpsAPairOfOneContrastOnOneGrid) {
   EXPECT_LT(e1, 0.9 * e1p);
   EXPECT_LE(e1, 0.08);   // regression guard
   EXPECT_GT(one.report.details["jacobian_min"].get<double>(), 0);
+}
+
+// Session 17: where the motion reaches the field of view's borders (a 2 mm bump on top of the known
+// warp, as bench-ffd prepare --global-bump 2), the lattice levels leave the motion half recovered
+// where the images barely constrain it (the tangential motion of the fat band over the chest wall,
+// the borders); the affine stage (affine_first) carries it there. Measured through the tools, 2 mm
+// seeds 1-3: 0.809 / 0.672 / 0.624 mm -> 0.494 / 0.432 / 0.408 mm (docs/register.md, session 17).
+TEST(FfdPhantom, AffineFirstRecoversAMotionThatReachesTheBorders) {
+  const WarpedPair pair(2.0, 2.0);
+  FfdParams p;
+  const auto lattice_only = FfdRegistration(p).run(pair.warped.image, pair.phantom.image, null_progress());
+  p.affine_first = FfdAffineFirst::Affine;
+  const auto with_affine = FfdRegistration(p).run(pair.warped.image, pair.phantom.image, null_progress());
+  const FieldError e0 = breast_error(lattice_only.transform, pair.warped), e1 = breast_error(with_affine.transform, pair.warped);
+  std::printf("borders moving, 2 mm, NMI: RMSE %.3f mm with the affine stage, %.3f without (before %.3f)\n", e1.rmse,
+              e0.rmse, e0.before);
+  EXPECT_LT(e1.rmse, 0.75 * e0.rmse);
+  EXPECT_LE(e1.rmse, 0.6);   // regression guard
+  EXPECT_EQ(with_affine.report.details["affine"]["model"], "affine");
+  EXPECT_GT(with_affine.report.details["jacobian_min"].get<double>(), 0);
 }
 
 namespace {

@@ -1300,6 +1300,137 @@ TEST(FfdRegistration, SmoothingIsAutomaticOnTwoGridsAndForOneContrast) {
   EXPECT_THROW(FfdRegistration(q).run(mono.fixed, mono.moving, null_progress()), Error);
 }
 
+// ---- FFD: the affine stage (affine_first, session 17) --------------------------------------
+
+namespace {
+// A pair whose motion is an affine map and whose texture fills only the middle of the field of
+// view (|x|∞ < 16 mm of 40 mm): outside it the images are flat, so only the texture's region
+// constrains the motion, as a homogeneous fat band or the border of a scan does.
+struct FlatRimCase {
+  Geometry g = cube(40, {2, 2, 2});
+  Texture tex{16, 23};
+  AffineTransform truth =
+      AffineTransform::from_parameters({0.03, -0.02, 0.04}, {3.0, -2.0, 2.5}, {1.03, 0.98, 1.02}, {0.02, 0, -0.01});
+  ImageF fixed, moving;
+  static double window(const Eigen::Vector3d& x) {
+    double w = 1;
+    for (int d = 0; d < 3; ++d) w *= 0.5 * (1 - std::tanh((std::abs(x[d]) - 16) / 1.5));
+    return w;
+  }
+  double content(const Eigen::Vector3d& x) const { return 1 + tex(x) * window(x); }
+  FlatRimCase() {
+    fixed = make_image(g, [&](const Eigen::Vector3d& x) { return content(truth.apply(x)); });
+    moving = make_image(g, [&](const Eigen::Vector3d& x) { return content(x); });
+  }
+  // RMSE (mm) of T against the truth over voxels at least `margin` mm inside the grid.
+  double rmse(const Transform& t, double margin) const {
+    Eigen::Vector3d lo, hi;
+    g.world_bounds(lo, hi);
+    double ss = 0;
+    int n = 0;
+    for (int k = 0; k < g.size[2]; k += 2)
+      for (int j = 0; j < g.size[1]; j += 2)
+        for (int i = 0; i < g.size[0]; i += 2) {
+          const Eigen::Vector3d x = g.voxel_world(i, j, k);
+          if (((x - lo).array() < margin).any() || ((hi - x).array() < margin).any()) continue;
+          ss += (t.apply(x) - truth.apply(x)).squaredNorm();
+          ++n;
+        }
+    return std::sqrt(ss / n);
+  }
+};
+
+AffineTransform matrix_of(const nlohmann::json& m) {
+  Eigen::Matrix4d a;
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) a(i, j) = m[i][j].get<double>();
+  return AffineTransform(a);
+}
+}  // namespace
+
+TEST(FfdRegistration, AffineFirstCarriesTheMotionIntoRegionsTheImagesDoNotConstrain) {
+  const FlatRimCase c;
+  FfdParams p = two_level_ffd(40);
+  const auto lattice_only = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+  p.affine_first = FfdAffineFirst::Affine;
+  const auto with_affine = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+  IdentityTransform id;
+  const double before = c.rmse(id, 4), lattice = c.rmse(lattice_only.transform, 4),
+               affine = c.rmse(with_affine.transform, 4);
+  // The textured middle constrains both; the flat rim only the affine stage's global model.
+  EXPECT_LT(affine, 0.25) << "before " << before << " lattice only " << lattice;
+  EXPECT_LT(affine, 0.15 * lattice) << "before " << before << " lattice only " << lattice;
+  // The report: the stage's model, its matrix (the output transform includes it) and its registration.
+  const auto& d = with_affine.report.details;
+  EXPECT_EQ(d["affine_first"], "affine");
+  EXPECT_EQ(d["affine"]["model"], "affine");
+  EXPECT_TRUE(d["affine"]["registration"]["converged"].get<bool>());
+  const AffineTransform stage = matrix_of(d["affine"]["matrix_ras"]);
+  EXPECT_LT(c.rmse(stage, 4), 0.2);
+  EXPECT_EQ(lattice_only.report.details["affine_first"], "none");
+  EXPECT_TRUE(lattice_only.report.details["affine"].is_null());
+  // The lattice refines from the stage: T = A + Σ β d, with small coefficients here.
+  double largest = 0;
+  for (const auto& cf : with_affine.transform.coefficients()) largest = std::max(largest, cf.norm());
+  EXPECT_LT(largest, 0.5);
+}
+
+TEST(FfdRegistration, AffineFirstRigidKeepsARotationAndStartsFromAnAffineInitialTransform) {
+  const FlatRimCase c;
+  FfdParams p = two_level_ffd(20);
+  p.affine_first = FfdAffineFirst::Rigid;
+  const auto rigid = FfdRegistration(p).run(c.fixed, c.moving, null_progress());
+  const Eigen::Matrix3d R = matrix_of(rigid.report.details["affine"]["matrix_ras"]).matrix().topLeftCorner<3, 3>();
+  EXPECT_LT((R.transpose() * R - Eigen::Matrix3d::Identity()).norm(), 1e-9);
+  EXPECT_EQ(rigid.report.details["affine"]["model"], "rigid");
+  // From the truth as the initial transform the stage has nothing left to find.
+  p.affine_first = FfdAffineFirst::Affine;
+  const auto from_truth = FfdRegistration(p).initial(c.truth).run(c.fixed, c.moving, null_progress());
+  EXPECT_LT(c.rmse(matrix_of(from_truth.report.details["affine"]["matrix_ras"]), 4), 0.05);
+  // A non-affine initial transform cannot be refined by an affine and kept exact: refused.
+  const auto field = std::make_shared<FieldTransform>(DisplacementField(c.g));
+  try {
+    FfdRegistration(p).initial(field).run(c.fixed, c.moving, null_progress());
+    FAIL() << "a field as initial transform accepted with affine_first";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("affine first"), std::string::npos) << e.what();
+  }
+  // The stage's own errors name it.
+  const ImageF constant(c.g, 5.0f);
+  try {
+    FfdRegistration(p).run(c.fixed, constant, null_progress());
+    FAIL() << "a constant moving image accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("ffd: affine first: "), std::string::npos) << e.what();
+  }
+}
+
+TEST(FfdRegistration, AffineFirstParametersFollowTheFfdsAndCapTheSamples) {
+  FfdParams p;
+  p.affine_first = FfdAffineFirst::Rigid;
+  p.metric = SimilarityMetric::NCC;
+  p.bins = 96;
+  p.interpolation = MovingInterpolation::Linear;
+  p.clip_low_percentile = 2;
+  p.clip_high_percentile = 97;
+  const AffineParams small = ffd_affine_first_params(p, cube(40, {2, 2, 2}));
+  EXPECT_TRUE(small.rigid);
+  EXPECT_EQ(small.metric, SimilarityMetric::NCC);
+  EXPECT_EQ(small.bins, 96);
+  EXPECT_EQ(small.interpolation, MovingInterpolation::Linear);
+  EXPECT_EQ(small.clip_low_percentile, 2);
+  EXPECT_EQ(small.clip_high_percentile, 97);
+  EXPECT_EQ(small.sampling, 1);  // 64000 voxels: all of them
+  Geometry big = cube(128, {1, 1, 1});  // 2.1M voxels
+  p.affine_first = FfdAffineFirst::Affine;
+  const AffineParams capped = ffd_affine_first_params(p, big);
+  EXPECT_FALSE(capped.rigid);
+  EXPECT_DOUBLE_EQ(capped.sampling * big.voxel_count(), static_cast<double>(kFfdAffineFirstMaxSamples));
+  for (FfdAffineFirst a : {FfdAffineFirst::None, FfdAffineFirst::Rigid, FfdAffineFirst::Affine})
+    EXPECT_EQ(parse_ffd_affine_first(ffd_affine_first_name(a)), a);
+  EXPECT_THROW(parse_ffd_affine_first("similarity"), Error);
+}
+
 TEST(FfdRegistration, ExtremesGiveClearErrors) {
   FfdCase c(24, {2, 2, 2}, false);
   FfdParams p;

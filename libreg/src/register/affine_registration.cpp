@@ -35,7 +35,12 @@ AffineResult AffineRegistration::run(const ImageF& fixed_in, const ImageF& movin
   Timer timer;
   const AffineParams& p = params_;
   require(p.max_iterations >= 0, "affine: max_iterations must be >= 0");
-  const detail::PairSetup setup = detail::PairSetup::from(p);
+  require((p.smoothing_fixed_mm.array() >= 0).all() && (p.smoothing_moving_mm.array() >= 0).all() &&
+              p.smoothing_fixed_mm.allFinite() && p.smoothing_moving_mm.allFinite(),
+          "affine: smoothing must be finite and >= 0 mm");
+  detail::PairSetup setup = detail::PairSetup::from(p);
+  setup.smoothing_fixed_mm = p.smoothing_fixed_mm;
+  setup.smoothing_moving_mm = p.smoothing_moving_mm;
   const detail::PreparedPair pair = detail::prepare_pair(fixed_in, moving_in, mask_ ? &*mask_ : nullptr, setup, "affine");
   const Mask* mp = pair.mask_ptr();
   const auto& fpyr = pair.fixed;

@@ -12,6 +12,7 @@
 #include <string>
 
 #include "engine.hpp"
+#include "ffd_affine_first.hpp"
 #include "reg/core/error.hpp"
 #include "reg/core/timer.hpp"
 #include "reg/register/contrast_relation.hpp"
@@ -778,7 +779,7 @@ FfdRegistration& FfdRegistration::fixed_mask(const Mask& m) {
   return *this;
 }
 
-FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, Progress& progress) const {
+FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, Progress& progress_in) const {
   Timer timer;
   FfdParams p = params_;
   p.bending = ffd_bending_weight(params_);
@@ -807,6 +808,9 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   require(p.bending_continuation >= 1 && std::isfinite(p.bending_continuation), "ffd: bending_continuation must be >= 1");
   require(std::isfinite(p.smoothing_mm) && std::isfinite(p.smoothing_voxels),
           "ffd: smoothing_mm and smoothing_voxels must be finite (< 0: automatic)");
+  // The affine stage (FfdParams::affine_first) takes the first 15 % of the progress bar.
+  const double affine_share = p.affine_first == FfdAffineFirst::None ? 0.0 : 0.15;
+  SubProgress affine_progress(progress_in, 0, affine_share), progress(progress_in, affine_share, 1);
   // The contrast test (only where the automatic smoothing reads it): on the inputs as they stand
   // under the initial transform.
   // Where the test itself fails (constant images, an empty mask, no overlap) the pair counts as of
@@ -827,6 +831,12 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                   smoothing.fixed_mm[2]);
     progress.message("ffd: contrast test: " + contrast->summary() + "; smoothing " + sigma);
   }
+  // The affine stage runs on the images smoothed as the lattice levels' are (on two grids the
+  // unsmoothed pair biases it as it does them: 1.368 mm phantom, grids half a voxel apart, 0.3 mm of
+  // translation and 1.4 % of scale). Its result is the initial transform of everything below.
+  const detail::AffineFirstStage affine_stage = detail::run_affine_first(
+      p, smoothing, fixed_in, moving_in, mask_ ? &*mask_ : nullptr, initial_, affine_progress);
+  const TransformPtr& init = affine_stage.initial;
   detail::PairSetup setup = detail::PairSetup::from(p);
   setup.smoothing_fixed_mm = smoothing.fixed_mm;
   setup.smoothing_moving_mm = smoothing.moving_mm;
@@ -844,8 +854,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   const FfdOverlapRule overlap = ffd_resolve_overlap(p, fixed_in.geometry, moving_in.geometry);
 
   const double coarse_spacing = p.spacing_mm * std::pow(2.0, levels - 1);
-  BSplineTransform transform(BSplineTransform::lattice_covering(fixed_in.geometry, coarse_spacing), initial_);
-  const auto* affine_init = dynamic_cast<const AffineTransform*>(initial_.get());
+  BSplineTransform transform(BSplineTransform::lattice_covering(fixed_in.geometry, coarse_spacing), init);
+  const auto* affine_init = dynamic_cast<const AffineTransform*>(init.get());
 
   FfdResult result;
   Report& rep = result.report;
@@ -897,18 +907,18 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
       const int v = L.samples.voxel[s];
       const int i = v % nx, j = (v / nx) % ny, k = v / (nx * ny);
       const Eigen::Vector3d x = F.geometry.voxel_world(i, j, k) + index_to_world * jitter[s];
-      const Eigen::Vector3d y = initial_ ? initial_->apply(x) : x;
+      const Eigen::Vector3d y = init ? init->apply(x) : x;
       L.base[s] = (L.samples.world_to_index * (y - M.geometry.origin)).cast<float>();
     }
     if (affine_init) {
       L.J0 = affine_init->matrix().topLeftCorner<3, 3>();
-    } else if (initial_) {
+    } else if (init) {
       L.J0_voxel.resize(F.voxels.size());
 #pragma omp parallel for schedule(static)
       for (int k = 0; k < F.nz(); ++k)
         for (int j = 0; j < ny; ++j)
           for (int i = 0; i < nx; ++i)
-            L.J0_voxel[F.geometry.linear_index(i, j, k)] = initial_->jacobian(F.geometry.voxel_world(i, j, k)).cast<float>();
+            L.J0_voxel[F.geometry.linear_index(i, j, k)] = init->jacobian(F.geometry.voxel_world(i, j, k)).cast<float>();
     }
 
     NodeOps ops(transform.lattice());
@@ -1009,7 +1019,7 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
     level_details.push_back(std::move(lj));
     rep.residual = m1.similarity;
     const Geometry& g = fixed_in.geometry;
-    if (l == levels - 1 && (!initial_ || affine_init) && L.grid.size == g.size && L.grid.spacing == g.spacing &&
+    if (l == levels - 1 && (!init || affine_init) && L.grid.size == g.size && L.grid.spacing == g.spacing &&
         L.grid.origin == g.origin && L.grid.direction == g.direction)
       finest_det = std::move(det);
   }
@@ -1050,6 +1060,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
                  {"smoothing_mm", {smoothing.fixed_mm[0], smoothing.fixed_mm[1], smoothing.fixed_mm[2]}},
                  {"smoothing_moving_mm", {smoothing.moving_mm[0], smoothing.moving_mm[1], smoothing.moving_mm[2]}},
                  {"smoothing_rule", smoothing.rule},
+                 {"affine_first", ffd_affine_first_name(p.affine_first)},
+                 {"affine", affine_stage.report},
                  {"same_contrast", ffd_same_contrast_name(p.same_contrast)},
                  {"contrast_relation", contrast ? nlohmann::json{{"monotone", contrast->monotone},
                                                                  {"direction", contrast->direction},

@@ -31,6 +31,9 @@ struct AffineParams {
   double sampling = 1;           // fraction (0,1] of mask voxels used (deterministic subsample)
   double clip_low_percentile = 1, clip_high_percentile = 99;
   int min_level_size = 16;
+  // Gaussian σ (mm per grid axis of each image) applied after the clipping; zero: none (reg-affine).
+  // The FFD's affine stage passes the lattice levels' smoothing (ffd_affine_first_params).
+  Eigen::Vector3d smoothing_fixed_mm = Eigen::Vector3d::Zero(), smoothing_moving_mm = Eigen::Vector3d::Zero();
 };
 
 struct AffineResult {

@@ -26,6 +26,7 @@
 #include "reg/core/progress.hpp"
 #include "reg/core/report.hpp"
 #include "reg/image/image.hpp"
+#include "reg/register/affine_registration.hpp"
 #include "reg/register/bspline_transform.hpp"
 #include "reg/register/similarity_metric.hpp"
 
@@ -65,6 +66,23 @@ const char* ffd_optimiser_name(FfdOptimiser o);
 // 0.213 against 0.254 mm mono-modal).
 enum class FfdOverlap { Drop, FixedDomain, Auto };
 enum class FfdSameContrast { Auto, Yes, No };
+// An affine stage before the lattice levels (session 17): none, rigid (6 DOF) or affine (12 DOF).
+// AffineRegistration (affine_registration.hpp) runs on the same images, fixed mask, metric, bins,
+// interpolation, clipping and smoothing, from the initial transform (which must then be affine, or
+// none), with at most kFfdAffineFirstMaxSamples samples per level; the lattice levels refine its
+// result, which the output transform includes (T = A + Σ β d). Why: where a smooth motion reaches
+// regions the images barely constrain (the tangential motion of a homogeneous fat band, the borders
+// of the field of view), the lattice levels keep about their start there, while a global model
+// fitted to all the data carries the motion over. Measured on the phantom pairs whose borders move
+// (bench-ffd prepare --global-bump 2, seeds 1-3, mono-modal medians): 0.684 mm 0.372 -> 0.203,
+// 1.368 mm 0.396 -> 0.221, 2 mm 0.672 -> 0.432 mm. It is a prior: where the motion is local (the
+// bench's known warp, zero at the chest wall) its global fit is not zero, and the lattice keeps that
+// too: 0.684 mm 0.068 -> 0.081, 1.368 mm 0.080 -> 0.091 (2 mm 0.191 -> 0.138), grids half a voxel
+// apart 0.111 -> 0.149 at 1.368 mm (docs/register.md, session 17). So off by default.
+enum class FfdAffineFirst { None, Rigid, Affine };
+const char* ffd_affine_first_name(FfdAffineFirst a);
+FfdAffineFirst parse_ffd_affine_first(const std::string& name);  // "none" | "rigid" | "affine"; throws reg::Error otherwise
+inline constexpr std::size_t kFfdAffineFirstMaxSamples = 262144;
 const char* ffd_same_contrast_name(FfdSameContrast c);
 FfdSameContrast parse_ffd_same_contrast(const std::string& name);  // "auto" | "yes" | "no"; throws reg::Error otherwise
 const char* ffd_overlap_name(FfdOverlap o);
@@ -200,6 +218,8 @@ struct FfdParams {
   // pairs whose contrasts differ non-monotonically (it mixes tissues that the second contrast does not
   // map along one line).
   FfdSameContrast same_contrast = FfdSameContrast::Auto;
+  // The affine stage before the lattice levels (FfdAffineFirst above).
+  FfdAffineFirst affine_first = FfdAffineFirst::None;
   // Samples that leave the moving image (session 5b, FfdOverlap above) and, for FixedDomain, the
   // margin in voxels of the level's moving image that a sample must lie inside at the level's start
   // (unset: kFfdOverlapMarginOneGrid on congruent grids, kFfdOverlapMarginTwoGrids otherwise).
@@ -251,6 +271,11 @@ struct FfdSmoothing {
 };
 FfdSmoothing ffd_resolve_smoothing(const FfdParams& p, const Geometry& fixed, const Geometry& moving,
                                    bool same_contrast = false);
+// The parameters of FfdParams::affine_first's stage for this fixed image: the FFD's metric, bins,
+// interpolation and clipping, and its smoothing (ffd_resolve_smoothing's, which run() passes);
+// rigid for FfdAffineFirst::Rigid; sampling so that the finest level has at most
+// kFfdAffineFirstMaxSamples of the fixed image's voxels (all below that).
+AffineParams ffd_affine_first_params(const FfdParams& p, const Geometry& fixed, const FfdSmoothing& smoothing = {});
 // Whether ffd_resolve_smoothing reads the contrast relation for this pair (automatic, one grid, and
 // FfdParams::same_contrast Auto): only then does a run measure it.
 bool ffd_smoothing_needs_contrast_test(const FfdParams& p, const Geometry& fixed, const Geometry& moving);
