@@ -32,9 +32,8 @@ int main(int argc, char** argv) {
   tool.app.add_flag("--rigid", rigid, "6 DOF (rotation + translation) instead of 12");
   tool.app.add_option("--landmarks-fixed", lm_fixed, "Fixed landmarks (.csv name,x,y,z or .fcsv), matched by name");
   tool.app.add_option("--landmarks-moving", lm_moving, "Moving landmarks (.csv or .fcsv)");
-  tool.app.add_option("--landmark-model", lm_model, "Landmark fit: rigid|similarity|affine")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"rigid", "similarity", "affine"}));
+  regtool::add_choice(tool.app, "--landmark-model", lm_model, "Landmark fit: rigid|similarity|affine",
+                      {"rigid", "similarity", "affine"});
   tool.app.add_flag("--landmarks-only", landmarks_only, "Write the landmark fit without intensity registration");
   tool.app.add_option("--fixed-mask", mask_path, "Only fixed voxels inside this mask drive the registration");
   tool.app.add_option("--output-image", image_out, "Also write the registered moving image W on the fixed grid");

@@ -47,20 +47,18 @@ int main(int argc, char** argv) {
                       "--preset quick: 2)")
       ->check(CLI::NonNegativeNumber);
   std::string preset = "auto";
-  tool.app.add_option("--preset", preset,
+  regtool::add_choice(tool.app, "--preset", preset,
                       "Settings along the speed-accuracy trade: default, quick (--max-samples-per-control-point 32 "
                       "--sample-gradient-weight 1 --spacing-floor 2), or auto (quick for a fixed image of a million "
-                      "voxels and more, default below; docs/register.md). Options given explicitly override the preset's")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"auto", "default", "quick"}));
+                      "voxels and more, default below; docs/register.md). Options given explicitly override the preset's",
+                      {"auto", "default", "quick"});
   tool.app.add_option("--levels", p.levels, "Pyramid/lattice levels")->capture_default_str()->check(CLI::Range(1, 8));
   tool.app.add_option("--bending", p.bending, "Bending-energy weight in mm² (default: by metric, nmi 600, ncc 10, ssd 3; normalised: 450)")
       ->check(CLI::NonNegativeNumber);
   tool.app.add_option("--bending-coarsest", p.bending_coarsest, "Bending weight at the coarsest level (default: --bending; normalised: 600)")
       ->check(CLI::NonNegativeNumber);
-  tool.app.add_option("--normalise-metric", normalise, "Divide the data term by its RMS gradient at the start of the coarsest level, so a bending weight means the same for every metric and pair (then default bending 450, coarsest 600)")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"on", "off"}));
+  regtool::add_choice(tool.app, "--normalise-metric", normalise, "Divide the data term by its RMS gradient at the start of the coarsest level, so a bending weight means the same for every metric and pair (then default bending 450, coarsest 600)",
+                      {"on", "off"});
   tool.app.add_option("--linear-elastic", p.linear_elastic, "Linear-elastic weight")->capture_default_str()->check(CLI::NonNegativeNumber);
   tool.app.add_option("--log-jacobian", p.log_jacobian, "Log-Jacobian weight")->capture_default_str()->check(CLI::NonNegativeNumber);
   tool.app.add_option("--max-iterations", p.max_iterations, "CG iterations at the finest level (x2 per coarser level)")
@@ -98,39 +96,35 @@ int main(int argc, char** argv) {
                       "Gaussian sigma of both images as a fraction of each image's voxel along each axis (instead of --smoothing)")
       ->check(CLI::Range(0.0, 10.0));
   std::string affine_first = "none";
-  tool.app.add_option("--affine-first", affine_first,
+  regtool::add_choice(tool.app, "--affine-first", affine_first,
                       "An affine stage before the lattice levels (same images, mask, metric; at most 262144 samples a "
                       "level), from --init if that is affine: none, rigid (6 DOF) or affine (12 DOF). For pairs whose "
-                      "motion reaches the borders of the field of view or weakly textured regions")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"none", "rigid", "affine"}));
+                      "motion reaches the borders of the field of view or weakly textured regions",
+                      {"none", "rigid", "affine"});
   std::string same_contrast = "auto";
-  tool.app.add_option("--same-contrast", same_contrast,
+  regtool::add_choice(tool.app, "--same-contrast", same_contrast,
                       "Whether the moving contrast is a monotone function of the fixed one, for the automatic smoothing "
-                      "on one grid: auto (measured at the start; the report's contrast_relation), yes, or no")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"auto", "yes", "no"}));
+                      "on one grid: auto (measured at the start; the report's contrast_relation), yes, or no",
+                      {"auto", "yes", "no"});
   tool.app.add_option("--sample-jitter", p.sample_jitter,
                       "Sub-voxel jitter of the fixed samples in voxels (0-0.5; fixed pseudo-random offsets, the fixed image "
                       "interpolated there; 0: voxel centres)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 0.5));
   std::string overlap = "auto";
-  tool.app.add_option("--overlap", overlap,
+  regtool::add_choice(tool.app, "--overlap", overlap,
                       "Samples that leave the moving image: drop (left out while outside), fixed-domain (each level's "
                       "samples fixed at its start: those mapping --overlap-margin voxels inside the moving image; the "
                       "moving image extended by its border value, so none is dropped), or auto (fixed-domain with the "
-                      "default margin; before session 13 auto chose drop when both images lie on one grid)")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"auto", "drop", "fixed-domain"}));
+                      "default margin; before session 13 auto chose drop when both images lie on one grid)",
+                      {"auto", "drop", "fixed-domain"});
   double overlap_margin = 0;
   tool.app.add_option("--overlap-margin", overlap_margin,
                       "fixed-domain: margin in voxels of the level's moving image (default: 2 when both images lie "
                       "on one grid, 3 otherwise)")
       ->check(CLI::NonNegativeNumber);
-  tool.app.add_option("--optimiser", optimiser, "Optimiser of every level: cg (Polak-Ribiere) or lbfgs (L-BFGS, Armijo backtracking)")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"cg", "lbfgs"}));
+  regtool::add_choice(tool.app, "--optimiser", optimiser, "Optimiser of every level: cg (Polak-Ribiere) or lbfgs (L-BFGS, Armijo backtracking)",
+                      {"cg", "lbfgs"});
   tool.app.add_option("--lbfgs-memory", p.lbfgs_memory, "L-BFGS correction pairs")->capture_default_str()->check(CLI::PositiveNumber);
   tool.app.add_option("--bending-continuation", p.bending_continuation, "Minimise every level first with this factor x its bending weight, then with the weight (1: off)")
       ->capture_default_str()

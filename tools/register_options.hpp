@@ -11,17 +11,21 @@
 
 namespace regtool {
 
+// A string option that takes one of `choices`, its default shown in --help.
+inline CLI::Option* add_choice(CLI::App& app, const std::string& name, std::string& value, const std::string& help,
+                               const std::vector<std::string>& choices) {
+  return app.add_option(name, value, help)->capture_default_str()->check(CLI::IsMember(choices));
+}
+
 struct SimilarityOptions {
   std::string metric = "nmi", interpolation = "cubic";
   std::vector<double> clip;
 
   template <class Params>
   void add(CLI::App& app, Params& p) {
-    app.add_option("--metric", metric, "Similarity: nmi|ssd|ncc")->capture_default_str()->check(CLI::IsMember({"nmi", "ssd", "ncc"}));
-    app.add_option("--interpolation", interpolation,
-                   "Moving-image sampling in the metric: cubic (B-spline, smooth gradient) | linear (cheaper)")
-        ->capture_default_str()
-        ->check(CLI::IsMember({"cubic", "linear"}));
+    add_choice(app, "--metric", metric, "Similarity: nmi|ssd|ncc", {"nmi", "ssd", "ncc"});
+    add_choice(app, "--interpolation", interpolation,
+               "Moving-image sampling in the metric: cubic (B-spline, smooth gradient) | linear (cheaper)", {"cubic", "linear"});
     app.add_option("--bins", p.bins, "NMI histogram bins (FFD: of the finest level; see --coarse-bins)")->capture_default_str()->check(CLI::Range(8, 1024));
     app.add_option("--clip-percentiles", clip,
                    "Intensity range of each image: its LOW and HIGH percentiles (values outside are clipped; "

@@ -105,39 +105,11 @@ cat > "$out/elastix_bspline.txt" <<'PAR'
 (AutomaticScalesEstimation "true")
 PAR
 
-# The affine stage of elastix-affine (its model zoo's affine recipe: 3 resolutions, Mattes MI,
-# adaptive SGD; no automatic initialisation: the pairs share their world frame).
-cat > "$out/elastix_affine.txt" <<'PAR'
-(FixedInternalImagePixelType "float")
-(MovingInternalImagePixelType "float")
-(FixedImageDimension 3)
-(MovingImageDimension 3)
-(UseDirectionCosines "true")
-(Registration "MultiResolutionRegistration")
-(Interpolator "BSplineInterpolator")
-(ResampleInterpolator "FinalBSplineInterpolator")
-(Resampler "DefaultResampler")
-(FixedImagePyramid "FixedSmoothingImagePyramid")
-(MovingImagePyramid "MovingSmoothingImagePyramid")
-(Optimizer "AdaptiveStochasticGradientDescent")
-(Transform "AffineTransform")
-(Metric "AdvancedMattesMutualInformation")
-(NumberOfHistogramBins 32)
-(NumberOfResolutions 3)
-(MaximumNumberOfIterations 250)
-(NumberOfSpatialSamples 2048)
-(NewSamplesEveryIteration "true")
-(ImageSampler "RandomCoordinate")
-(BSplineInterpolationOrder 1)
-(FinalBSplineInterpolationOrder 3)
-(DefaultPixelValue 0)
-(WriteResultImage "false")
-(ResultImagePixelType "float")
-(ResultImageFormat "nii.gz")
-(AutomaticTransformInitialization "false")
-(AutomaticScalesEstimation "true")
-(HowToCombineTransforms "Compose")
-PAR
+# The affine stage of elastix-affine: the B-spline file's settings (3 resolutions, Mattes MI, adaptive
+# SGD; no automatic initialisation: the pairs share their world frame) with an affine transform and
+# 250 iterations a resolution, as its model zoo's affine recipes.
+sed -e 's/(Transform "BSplineTransform")/(Transform "AffineTransform")/' -e 's/(MaximumNumberOfIterations 500)/(MaximumNumberOfIterations 250)/' \
+  -e '/FinalGridSpacingInPhysicalUnits/d' -e '/GridSpacingSchedule/d' -e '/^\/\//d' "$out/elastix_bspline.txt" > "$out/elastix_affine.txt"
 
 sed -e 's/(Metric "AdvancedMattesMutualInformation")/(Metric "NormalizedMutualInformation")/' \
   "$out/elastix_bspline.txt" > "$out/elastix_bspline_nmi.txt"

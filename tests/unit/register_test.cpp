@@ -71,8 +71,9 @@ ImageF make_image(const Geometry& g, F f) {
   return img;
 }
 
-// RMSE (mm) of T(x) − x against the true u over voxels at least `margin` mm inside the grid.
-double field_rmse(const Transform& t, const Geometry& g, double amp, double margin) {
+// RMS of |error(x)| (mm) over every second voxel at least `margin` mm inside the grid.
+template <class ErrorAt>
+double rms_inside(const Geometry& g, double margin, ErrorAt error) {
   Eigen::Vector3d lo, hi;
   g.world_bounds(lo, hi);
   double ss = 0;
@@ -82,10 +83,15 @@ double field_rmse(const Transform& t, const Geometry& g, double amp, double marg
       for (int i = 0; i < g.size[0]; i += 2) {
         const Eigen::Vector3d x = g.voxel_world(i, j, k);
         if (((x - lo).array() < margin).any() || ((hi - x).array() < margin).any()) continue;
-        ss += (t.apply(x) - x - true_u(x, amp)).squaredNorm();
+        ss += error(x).squaredNorm();
         ++n;
       }
   return std::sqrt(ss / n);
+}
+
+// RMSE (mm) of T(x) − x against the true u over voxels at least `margin` mm inside the grid.
+double field_rmse(const Transform& t, const Geometry& g, double amp, double margin) {
+  return rms_inside(g, margin, [&](const Eigen::Vector3d& x) { return Eigen::Vector3d(t.apply(x) - x - true_u(x, amp)); });
 }
 
 double rmse_zero(const Geometry& g, double amp, double margin) {
@@ -684,6 +690,11 @@ TEST(FfdRegistration, ResultsDoNotDependOnTheThreadCount) {
   const auto [a, b] = run_on_one_and_three_threads(p, c.fixed, c.moving);
   ASSERT_TRUE(identical_coefficients(a, b));
   EXPECT_EQ(a.report.iterations, b.report.iterations);
+  // With the affine stage first (session 17): its matrix too.
+  p.affine_first = FfdAffineFirst::Affine;
+  const auto [af, bf] = run_on_one_and_three_threads(p, c.fixed, c.moving);
+  ASSERT_TRUE(identical_coefficients(af, bf));
+  EXPECT_EQ(af.report.details["affine"]["matrix_ras"], bf.report.details["affine"]["matrix_ras"]);
 }
 
 // image_levels (session 5): the coarse lattice levels share the coarsest image of a shorter
@@ -1324,19 +1335,7 @@ struct FlatRimCase {
   }
   // RMSE (mm) of T against the truth over voxels at least `margin` mm inside the grid.
   double rmse(const Transform& t, double margin) const {
-    Eigen::Vector3d lo, hi;
-    g.world_bounds(lo, hi);
-    double ss = 0;
-    int n = 0;
-    for (int k = 0; k < g.size[2]; k += 2)
-      for (int j = 0; j < g.size[1]; j += 2)
-        for (int i = 0; i < g.size[0]; i += 2) {
-          const Eigen::Vector3d x = g.voxel_world(i, j, k);
-          if (((x - lo).array() < margin).any() || ((hi - x).array() < margin).any()) continue;
-          ss += (t.apply(x) - truth.apply(x)).squaredNorm();
-          ++n;
-        }
-    return std::sqrt(ss / n);
+    return rms_inside(g, margin, [&](const Eigen::Vector3d& x) { return Eigen::Vector3d(t.apply(x) - truth.apply(x)); });
   }
 };
 
