@@ -97,7 +97,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 10.0));
   std::string affine_first = "none";
   regtool::add_choice(tool.app, "--affine-first", affine_first,
-                      "An affine stage before the lattice levels (same images, mask, metric; at most 262144 samples a "
+                      "An affine stage before the lattice levels (same images, mask, metric, smoothing; at most 262144 samples a "
                       "level), from --init if that is affine: none, rigid (6 DOF) or affine (12 DOF). For pairs whose "
                       "motion reaches the borders of the field of view or weakly textured regions",
                       {"none", "rigid", "affine"});
