@@ -1364,6 +1364,9 @@ TEST(FfdRegistration, AffineFirstCarriesTheMotionIntoRegionsTheImagesDoNotConstr
   EXPECT_EQ(d["affine_first"], "affine");
   EXPECT_EQ(d["affine"]["model"], "affine");
   EXPECT_TRUE(d["affine"]["registration"]["converged"].get<bool>());
+  bool levels_converged = true;  // the run's verdict is the stage's and every level's
+  for (const auto& level : d["levels"]) levels_converged = levels_converged && level["converged"].get<bool>();
+  EXPECT_EQ(with_affine.report.converged, levels_converged);
   const AffineTransform stage = matrix_of(d["affine"]["matrix_ras"]);
   EXPECT_LT(c.rmse(stage, 4), 0.2);
   EXPECT_EQ(lattice_only.report.details["affine_first"], "none");

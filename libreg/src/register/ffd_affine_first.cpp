@@ -37,8 +37,8 @@ AffineParams ffd_affine_first_params(const FfdParams& p, const Geometry& fixed, 
   a.smoothing_fixed_mm = smoothing.fixed_mm;
   a.smoothing_moving_mm = smoothing.moving_mm;
   // A global model needs far fewer samples than a lattice: the cap keeps the stage at a fraction of
-  // the lattice levels' CPU (1.368 mm phantom, 1.05M voxels: 3.5 s with every voxel, 0.8 s at the
-  // cap, the same FFD result within 0.006 mm).
+  // the lattice levels' CPU (1.368 mm phantom whose borders move, 1.05M voxels: the affine alone
+  // 3.5 s with every voxel, +0.8 s for the stage at the cap; the FFD after it 0.216 against 0.221 mm).
   const double voxels = static_cast<double>(fixed.voxel_count());
   a.sampling = std::min(1.0, static_cast<double>(kFfdAffineFirstMaxSamples) / std::max(1.0, voxels));
   return a;

@@ -860,7 +860,8 @@ FfdResult FfdRegistration::run(const ImageF& fixed_in, const ImageF& moving_in, 
   FfdResult result;
   Report& rep = result.report;
   rep.filter = "ffd-registration";
-  rep.converged = true;
+  // The run has converged when the affine stage (where it ran) and every lattice level have.
+  rep.converged = affine_stage.report.is_null() || affine_stage.report["registration"]["converged"].get<bool>();
   nlohmann::json level_details = nlohmann::json::array();
   double work_total = 0, work_done = 0;
   for (int l = 0; l < levels; ++l) work_total += static_cast<double>(fpyr[img(l)].voxels.size()) * (1 << (levels - 1 - l));
