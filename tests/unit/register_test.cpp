@@ -1385,8 +1385,21 @@ TEST(FfdRegistration, AffineFirstRigidKeepsARotationAndStartsFromAnAffineInitial
   const Eigen::Matrix3d R = matrix_of(rigid.report.details["affine"]["matrix_ras"]).matrix().topLeftCorner<3, 3>();
   EXPECT_LT((R.transpose() * R - Eigen::Matrix3d::Identity()).norm(), 1e-9);
   EXPECT_EQ(rigid.report.details["affine"]["model"], "rigid");
-  // From the truth as the initial transform the stage has nothing left to find.
+  // The fixed mask reaches the stage: only the textured middle drives it, and it still finds the motion.
   p.affine_first = FfdAffineFirst::Affine;
+  Mask middle(c.g, 0);
+  for (int k = 0; k < c.g.size[2]; ++k)
+    for (int j = 0; j < c.g.size[1]; ++j)
+      for (int i = 0; i < c.g.size[0]; ++i)
+        middle.at(i, j, k) = (c.g.voxel_world(i, j, k).array().abs() < 14).all();
+  const auto masked = FfdRegistration(p).fixed_mask(middle).run(c.fixed, c.moving, null_progress());
+  EXPECT_LT(c.rmse(matrix_of(masked.report.details["affine"]["matrix_ras"]), 4), 0.2);
+  std::size_t inside = 0;
+  for (unsigned char m : middle.voxels) inside += m != 0;
+  const auto& stage_levels = masked.report.details["affine"]["registration"]["details"]["levels"];
+  EXPECT_LE(stage_levels.back()["samples"].get<std::size_t>(), inside);
+  EXPECT_GT(stage_levels.back()["samples"].get<std::size_t>(), inside / 2);
+  // From the truth as the initial transform the stage has nothing left to find.
   const auto from_truth = FfdRegistration(p).initial(c.truth).run(c.fixed, c.moving, null_progress());
   EXPECT_LT(c.rmse(matrix_of(from_truth.report.details["affine"]["matrix_ras"]), 4), 0.05);
   // A non-affine initial transform cannot be refined by an affine and kept exact: refused.
