@@ -77,9 +77,7 @@ int main(int argc, char** argv) {
       figures["registration"] = r.report.to_json();
       if (!r.report.converged) tool.note("iteration cap reached before convergence at some level");
     }
-    figures["matrix_ras"] = nlohmann::json::array();
-    for (int i = 0; i < 4; ++i)
-      figures["matrix_ras"].push_back({result.matrix()(i, 0), result.matrix()(i, 1), result.matrix()(i, 2), result.matrix()(i, 3)});
+    figures["matrix_ras"] = reg::matrix_ras_json(result);
     reg::ImageF warped;
     if (!image_out.empty()) warped = reg::warp_moving_image(moving, result, fixed.geometry);
     reg::write_affine(out_path, result);

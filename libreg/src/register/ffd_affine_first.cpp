@@ -64,15 +64,10 @@ AffineFirstStage run_affine_first(const FfdParams& p, const FfdSmoothing& smooth
   } catch (const Error& e) {
     fail(std::string("ffd: affine first: ") + e.what());
   }
-  nlohmann::json matrix = nlohmann::json::array();
-  for (int i = 0; i < 4; ++i) {
-    const auto& m = r.transform.matrix();
-    matrix.push_back({m(i, 0), m(i, 1), m(i, 2), m(i, 3)});
-  }
   // The motion at the fixed image's centre (the matrix's own translation is about the origin).
-  const Geometry& g = fixed.geometry;
-  const Eigen::Vector3d centre =
-      0.5 * (g.voxel_world(0, 0, 0) + g.voxel_world(g.size[0] - 1, g.size[1] - 1, g.size[2] - 1));
+  Eigen::Vector3d lo, hi;
+  fixed.geometry.world_bounds(lo, hi);
+  const Eigen::Vector3d centre = 0.5 * (lo + hi);
   const Eigen::Vector3d t = r.transform.apply(centre) - centre;
   char line[200];
   std::snprintf(line, sizeof line, "ffd: affine first (%s): %.3f %.3f %.3f mm at the fixed image's centre, %d iterations%s",
@@ -80,7 +75,7 @@ AffineFirstStage run_affine_first(const FfdParams& p, const FfdSmoothing& smooth
                 r.report.converged ? "" : " (not converged)");
   progress.message(line);
   nlohmann::json report = {{"model", ffd_affine_first_name(p.affine_first)},
-                           {"matrix_ras", matrix},
+                           {"matrix_ras", matrix_ras_json(r.transform)},
                            {"registration", r.report.to_json()}};
   return {std::make_shared<AffineTransform>(r.transform), std::move(report)};
 }

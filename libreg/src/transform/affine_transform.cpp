@@ -39,4 +39,10 @@ AffineTransform AffineTransform::from_parameters(const Eigen::Vector3d& r, const
   return AffineTransform(m);
 }
 
+nlohmann::json matrix_ras_json(const AffineTransform& t) {
+  nlohmann::json rows = nlohmann::json::array();
+  for (int i = 0; i < 4; ++i) rows.push_back({t.matrix()(i, 0), t.matrix()(i, 1), t.matrix()(i, 2), t.matrix()(i, 3)});
+  return rows;
+}
+
 }  // namespace reg

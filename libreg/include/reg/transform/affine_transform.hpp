@@ -2,6 +2,7 @@
 // Affine map y = A x + t (world mm), stored as a 4x4 homogeneous matrix.
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <nlohmann/json.hpp>
 
 #include "reg/transform/transform.hpp"
 
@@ -25,5 +26,8 @@ class AffineTransform final : public Transform {
  private:
   Eigen::Matrix4d matrix_;
 };
+
+// The 4x4 matrix (world mm RAS+) as rows of a JSON array: the reports' "matrix_ras".
+nlohmann::json matrix_ras_json(const AffineTransform& t);
 
 }  // namespace reg
