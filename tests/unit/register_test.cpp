@@ -1728,6 +1728,14 @@ TEST(AffineRegistration, ExtremesGiveClearErrors) {
   EXPECT_NE(message(c.fixed, far, nullptr).find("do not overlap"), std::string::npos);
   ImageF nan_image(c.g, std::numeric_limits<float>::quiet_NaN());
   EXPECT_NE(message(nan_image, c.moving, nullptr).find("no finite voxel"), std::string::npos);
+  // The smoothing (session 17; the FFD's affine stage passes its own) must be finite and >= 0.
+  p.smoothing_fixed_mm = Eigen::Vector3d(1, -1, 1);
+  EXPECT_NE(message(c.fixed, c.moving, nullptr).find("smoothing"), std::string::npos);
+  p.smoothing_fixed_mm = Eigen::Vector3d::Zero();
+  p.smoothing_moving_mm = Eigen::Vector3d(0, std::nan(""), 0);
+  EXPECT_NE(message(c.fixed, c.moving, nullptr).find("smoothing"), std::string::npos);
+  p.smoothing_moving_mm = Eigen::Vector3d::Constant(1.5);  // a valid σ: runs
+  EXPECT_EQ(message(c.fixed, c.moving, nullptr), "accepted");
 }
 
 // NaN and Inf voxels (e.g. outside a resampled field of view): excluded from the samples
